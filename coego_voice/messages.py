@@ -1,0 +1,162 @@
+"""Typed records that flow through the voice loop, in the spirit of pipecat's frames.
+
+Sentinel events (`HazardEvent`, `ClearEvent`, `BlindEvent`) behave like system frames: they
+jump the queue. `Description` is a data frame: it may be cancelled or dropped when stale.
+`ArbiterEvent` is what the navigation arbiter reports, so speech stays coherent with motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+
+def side_of(bearing_deg: float, ahead_half_angle_deg: float = 10.0) -> str:
+    """'left', 'ahead' or 'right' for a bearing in degrees (positive = left, REP-103)."""
+    if bearing_deg > ahead_half_angle_deg:
+        return "left"
+    if bearing_deg < -ahead_half_angle_deg:
+        return "right"
+    return "ahead"
+
+
+def height_band(height: float, user_height: float) -> str:
+    """'legs', 'torso' or 'head' for a height above ground, scaled to the user's stature
+    (hip at about 0.53 and shoulders at about 0.82 of body height)."""
+    if height < 0.5 * user_height:
+        return "legs"
+    if height < 0.82 * user_height:
+        return "torso"
+    return "head"
+
+
+@dataclass(frozen=True)
+class HazardEvent:
+    """An obstacle inside the ROI nearer than the trigger distance.
+
+    `onset` is True for the first event of a hazard, False for the per-frame updates that
+    follow. `point_base` is the hazard's nearest robust point in the robot base frame (m).
+    """
+
+    stamp: float
+    hazard_id: int
+    onset: bool
+    distance: float
+    point_base: tuple[float, float, float]
+    bearing_deg: float
+    height: float
+    valid_fraction: float
+    cluster_px: int
+    pixel: tuple[int, int]
+
+    @property
+    def side(self) -> str:
+        return side_of(self.bearing_deg)
+
+    def to_json(self) -> dict:
+        return {"hazard_id": self.hazard_id, "onset": self.onset,
+                "distance_m": round(self.distance, 3),
+                "point_base_m": [round(v, 3) for v in self.point_base],
+                "bearing_deg": round(self.bearing_deg, 1), "side": self.side,
+                "height_m": round(self.height, 3), "valid_fraction": round(self.valid_fraction, 3),
+                "cluster_px": self.cluster_px, "pixel": list(self.pixel)}
+
+
+@dataclass(frozen=True)
+class ClearEvent:
+    """The hazard `hazard_id` is gone (beyond the release distance for enough frames)."""
+
+    stamp: float
+    hazard_id: int
+    valid_fraction: float
+
+
+@dataclass(frozen=True)
+class BlindEvent:
+    """Too few valid depth pixels in the ROI to tell clear from blocked (lens covered,
+    saturated, or something closer than the minimum range). Never reported as 'clear'."""
+
+    stamp: float
+    valid_fraction: float
+    reason: str = "too few valid depth readings"
+
+
+@dataclass(frozen=True)
+class SightRestoredEvent:
+    """The ROI has enough valid depth again after a `BlindEvent`."""
+
+    stamp: float
+    valid_fraction: float
+
+
+SentinelEvent = HazardEvent | ClearEvent | BlindEvent | SightRestoredEvent
+
+
+class ArbiterEventKind(str, Enum):
+    """What the navigation arbiter reports."""
+
+    OVERRIDE_STARTED = "override_started"  # phone branch took over (brake or evade)
+    OVERRIDE_ENDED = "override_ended"
+    STALE_STOP = "stale_stop"  # no fresh input: robot holding an active zero command
+    ESTOP = "estop"
+    ESTOP_RELEASED = "estop_released"
+
+
+@dataclass(frozen=True)
+class ArbiterEvent:
+    """A change of the arbiter's state; `braking` True when the output is an active zero."""
+
+    stamp: float
+    kind: ArbiterEventKind
+    braking: bool = False
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class DescribeRequest:
+    """Ask a describer about a hazard, with the colour image matched to the trigger."""
+
+    hazard: HazardEvent
+    image: np.ndarray | None
+    prompt: str
+    deadline: float  # monotonic seconds
+
+
+@dataclass(frozen=True)
+class Description:
+    """What a describer answered for `hazard_id`; `source` names the back-end."""
+
+    stamp: float
+    hazard_id: int
+    text: str
+    source: str
+    latency_s: float = 0.0
+    error: str = ""
+
+
+class Priority(int, Enum):
+    """Speech priority: urgent cues interrupt anything; descriptions interrupt nothing."""
+
+    DESCRIPTION = 1
+    STATUS = 2
+    URGENT = 3
+
+
+@dataclass(frozen=True)
+class Utterance:
+    """A sentence to speak. `cache_key` names pre-synthesized audio for the urgent path."""
+
+    stamp: float
+    text: str
+    priority: Priority
+    hazard_id: int | None = None
+    cache_key: str | None = None
+    bearing_deg: float | None = None
+    reason: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def words(self) -> int:
+        return len(self.text.split())

@@ -1,0 +1,241 @@
+"""The geometric trigger: the nearest robust obstacle inside the ROI, with hysteresis,
+debounce, floor rejection and a *blind* state.
+
+Every geometric test the trigger makes (not floor, below the ceiling, inside the walking
+corridor, nearer than the trigger distance) is, for a fixed camera mount, an upper bound on the
+depth along each pixel's ray. Those bounds are folded once into one per-pixel limit image, so a
+frame costs one `cv2.inRange` over the ROI (rows sampled every `row_step`) plus a count; the
+cluster analysis runs only when enough pixels are near.
+
+Example:
+    >>> from coego_nav.geometry import Intrinsics, CameraMount
+    >>> k = Intrinsics(600, 600, 319.5, 239.5, 640, 480)
+    >>> s = Sentinel(SentinelConfig(), CameraMount(height=0.4))
+    >>> depth = np.full((480, 640), 3000, np.uint16); depth[100:300, 250:400] = 800
+    >>> s.measure(DepthFrame.from_array(depth, k, 0.0)).distance.__round__(2)
+    0.8
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from coego_nav.depth import DepthFrame, pixel_rays
+from coego_nav.geometry import CameraMount, Intrinsics
+from coego_voice.config import SentinelConfig
+from coego_voice.messages import (
+    BlindEvent, ClearEvent, HazardEvent, SentinelEvent, SightRestoredEvent,
+)
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One frame's measurement, before hysteresis and debounce."""
+
+    stamp: float
+    valid_fraction: float
+    near_px: int  # sampled pixels inside all bounds
+    distance: float | None = None  # horizontal range to the nearest robust cluster, m
+    point_base: tuple[float, float, float] | None = None
+    bearing_deg: float = 0.0
+    height: float = 0.0
+    cluster_px: int = 0
+    pixel: tuple[int, int] = (0, 0)
+
+
+@dataclass
+class _RoiTables:
+    """Per-(camera, mount, units) tables for the sampled ROI."""
+
+    rows: slice
+    cols: slice
+    lower: np.ndarray  # per-pixel min range in frame units (cv2 wants both bounds as arrays)
+    lower_scalar: float
+    limit_trigger: np.ndarray  # per-pixel inclusive upper bound, frame units
+    limit_release: np.ndarray
+    range_per_depth: np.ndarray  # horizontal range per unit of depth, float32
+    rays_base: np.ndarray  # (h, w, 3) base-frame direction per unit optical depth
+    origin: np.ndarray  # camera position in the base frame
+    scale: float  # metres per frame unit
+
+
+def _depth_bounds(rays: np.ndarray, origin: np.ndarray, cfg: SentinelConfig,
+                  distance: float) -> np.ndarray:
+    """Largest optical depth (m) per ray that keeps the point off the floor, under the
+    ceiling, inside the corridor and nearer than `distance` horizontally."""
+    dx, dy, dz = rays[..., 0], rays[..., 1], rays[..., 2]
+    h = origin[2]
+    inf = np.inf
+    horizontal = np.hypot(dx, dy)
+    # the ground band widens with range: mount pitch error and floor slope, tan(ground_slope)
+    down = horizontal * math.tan(math.radians(cfg.ground_slope_deg)) - dz
+    with np.errstate(divide="ignore", invalid="ignore"):
+        floor = np.where(down > 0, (h - cfg.ground_tolerance) / down, inf)
+        ceiling = np.where(dz > 0, (cfg.max_height - h) / dz, inf)
+        left = np.where(dy > 0, (cfg.corridor_half_width - origin[1]) / dy, inf)
+        right = np.where(dy < 0, (cfg.corridor_half_width + origin[1]) / -dy, inf)
+        near = np.where(horizontal > 0, distance / horizontal, inf)
+    bound = np.minimum.reduce([floor, ceiling, left, right, near,
+                               np.full_like(dx, cfg.max_range)])
+    if h <= cfg.ground_tolerance:
+        bound[:] = 0.0  # camera inside the ground band: nothing is off the floor
+    return np.maximum(bound, 0.0)
+
+
+def build_tables(intrinsics: Intrinsics, mount: CameraMount, cfg: SentinelConfig,
+                 depth_scale: float, raw: bool) -> _RoiTables:
+    """Precompute the ROI's per-pixel limits for one camera, mount and depth unit."""
+    u0, v0, u1, v1 = cfg.roi
+    c0, c1 = int(u0 * intrinsics.width), max(int(u0 * intrinsics.width) + 1,
+                                               int(round(u1 * intrinsics.width)))
+    r0, r1 = int(v0 * intrinsics.height), max(int(v0 * intrinsics.height) + 1,
+                                                int(round(v1 * intrinsics.height)))
+    rows, cols = slice(r0, r1, cfg.row_step), slice(c0, c1)
+    rays_opt = pixel_rays(intrinsics)[rows, cols]
+    t = mount.T_base_optical()
+    rays_base = rays_opt @ t[:3, :3].T
+    origin = t[:3, 3].copy()
+    trig = _depth_bounds(rays_base, origin, cfg, cfg.trigger_distance)
+    rel = _depth_bounds(rays_base, origin, cfg, cfg.trigger_distance + cfg.release_margin)
+    scale = depth_scale if raw else 1.0
+
+    def to_units(metres: np.ndarray) -> np.ndarray:
+        if raw:  # inclusive upper bound in integer units; 0 stays excluded by `lower`
+            return np.clip(np.floor(metres / scale - 1e-9), 0, 65535).astype(np.uint16)
+        return metres.astype(np.float32)
+
+    lower = max(1, math.ceil(cfg.min_range / scale)) if raw else max(cfg.min_range, 1e-6)
+    limit_trigger = to_units(trig)
+    lower_arr = np.full_like(limit_trigger, lower)
+    return _RoiTables(rows, cols, lower_arr, lower, limit_trigger, to_units(rel),
+                      np.hypot(rays_base[..., 0], rays_base[..., 1]).astype(np.float32),
+                      rays_base.astype(np.float32), origin, scale)
+
+
+_BRIDGE = np.ones((3, 3), np.uint8)
+
+
+class Sentinel:
+    """Stateful trigger: feeds frames through `measure`, applies debounce, hysteresis and the
+    blind state, and emits `SentinelEvent`s."""
+
+    def __init__(self, cfg: SentinelConfig, mount: CameraMount):
+        self.cfg = cfg
+        self.mount = mount
+        self._tables: dict[tuple, _RoiTables] = {}
+        self._hazard_id = 0
+        self._active = False
+        self._blind = False
+        self._hits = self._misses = self._blind_count = self._sight_count = 0
+        # minimum cluster size in *sampled* pixels
+        self._min_px = max(1, math.ceil(cfg.min_cluster_px / cfg.row_step))
+
+    @property
+    def active(self) -> bool:
+        """True while a hazard is being reported."""
+        return self._active
+
+    @property
+    def blind(self) -> bool:
+        return self._blind
+
+    def tables(self, frame: DepthFrame) -> _RoiTables:
+        key = (frame.intrinsics, frame.depth_scale, frame.is_raw)
+        tab = self._tables.get(key)
+        if tab is None:
+            tab = self._tables[key] = build_tables(frame.intrinsics, self.mount, self.cfg,
+                                                   frame.depth_scale, frame.is_raw)
+        return tab
+
+    def measure(self, frame: DepthFrame, release: bool = False) -> Reading:
+        """Valid fraction and nearest robust cluster for one frame (no state change).
+
+        With `release`, the bound is the release distance (hysteresis while a hazard is on).
+        """
+        tab = self.tables(frame)
+        roi = frame.data[tab.rows, tab.cols]
+        limit = tab.limit_release if release else tab.limit_trigger
+        near = cv2.inRange(roi, tab.lower, limit)
+        near_px = cv2.countNonZero(near)
+        # valid fraction on every other sampled row: a statistic, it needs no full pass
+        sub = roi[::2]
+        valid = cv2.countNonZero(cv2.inRange(sub, tab.lower_scalar, 1e9))
+        valid_fraction = valid / max(1, sub.size)
+        if near_px < self._min_px:
+            return Reading(frame.stamp, valid_fraction, near_px)
+        return self._nearest_cluster(frame, tab, roi, near, near_px, valid_fraction)
+
+    def _nearest_cluster(self, frame, tab, roi, near, near_px, valid_fraction) -> Reading:
+        # label on a dilated mask so 1-px holes (speckle dropouts, stripes) do not split an
+        # object, but size each cluster by its own near pixels
+        bridged = cv2.dilate(near, _BRIDGE)
+        count, labels = cv2.connectedComponents(bridged, connectivity=8)
+        own = labels[near > 0]
+        sizes = np.bincount(own, minlength=count)
+        big = np.flatnonzero(sizes[1:] >= self._min_px) + 1
+        if big.size == 0:
+            return Reading(frame.stamp, valid_fraction, near_px)
+        labels = np.where(near > 0, labels, 0)
+        best: tuple | None = None
+        for label in big:  # few components: clusters, not pixels
+            vs, us = np.nonzero(labels == label)
+            depth = roi[vs, us].astype(np.float32) * np.float32(tab.scale)
+            ranges = depth * tab.range_per_depth[vs, us]
+            k = min(len(ranges) - 1, int(len(ranges) * self.cfg.percentile / 100.0))
+            idx = np.argpartition(ranges, k)[k]
+            if best is None or ranges[idx] < best[0]:
+                best = (float(ranges[idx]), vs[idx], us[idx], float(depth[idx]), len(ranges))
+        rng, v, u, depth, size = best
+        point = tab.origin + tab.rays_base[v, u].astype(np.float64) * depth
+        full_v = tab.rows.start + v * tab.rows.step
+        full_u = tab.cols.start + u
+        return Reading(frame.stamp, valid_fraction, near_px, rng,
+                       (float(point[0]), float(point[1]), float(point[2])),
+                       math.degrees(math.atan2(point[1], point[0])), float(point[2]),
+                       size * self.cfg.row_step, (int(full_u), int(full_v)))
+
+    def process(self, frame: DepthFrame) -> tuple[Reading, list[SentinelEvent]]:
+        """Measure one frame and update the state machine; returns the reading and events."""
+        reading = self.measure(frame, release=self._active)
+        events: list[SentinelEvent] = []
+        cfg = self.cfg
+        if reading.distance is not None:
+            self._misses = 0
+            self._hits += 1
+            if not self._active and self._hits >= cfg.debounce_frames:
+                self._active = True
+                self._hazard_id += 1
+                events.append(self._hazard(reading, onset=True))
+            elif self._active:
+                events.append(self._hazard(reading, onset=False))
+        else:
+            self._hits = 0
+            if self._active:
+                self._misses += 1
+                if self._misses >= cfg.release_frames:
+                    self._active = False
+                    events.append(ClearEvent(reading.stamp, self._hazard_id,
+                                             reading.valid_fraction))
+        seeing = reading.valid_fraction >= cfg.min_valid_fraction or reading.distance is not None
+        if not seeing:
+            self._sight_count = 0
+            self._blind_count += 1
+            if not self._blind and self._blind_count >= cfg.blind_frames:
+                self._blind = True
+                events.append(BlindEvent(reading.stamp, reading.valid_fraction))
+        else:
+            self._blind_count = 0
+            if self._blind:
+                self._sight_count += 1
+                if self._sight_count >= cfg.blind_frames:
+                    self._blind = False
+                    events.append(SightRestoredEvent(reading.stamp, reading.valid_fraction))
+        return reading, events
+
+    def _hazard(self, r: Reading, onset: bool) -> HazardEvent:
+        return HazardEvent(r.stamp, self._hazard_id, onset, r.distance, r.point_base,
+                           r.bearing_deg, r.height, r.valid_fraction, r.cluster_px, r.pixel)

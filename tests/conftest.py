@@ -1,0 +1,6 @@
+"""Make the tests' helpers (scenes.py, tiny_models.py) importable."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))

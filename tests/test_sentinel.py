@@ -1,0 +1,125 @@
+"""The geometric trigger on synthetic scenes and on the real RealSense frames."""
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from coego_nav.depth import DepthFrame
+from coego_nav.geometry import CameraMount, Intrinsics
+from coego_voice.config import SentinelConfig
+from coego_voice.messages import BlindEvent, ClearEvent, HazardEvent, SightRestoredEvent
+from coego_voice.sentinel import Sentinel
+from scenes import K_D435, render, to_z16
+
+MOUNT = CameraMount(height=0.4, pitch=math.radians(10))
+DATA = Path(__file__).resolve().parents[1] / "coego_voice" / "data" / "realsense_floor"
+
+
+def frame(depth, stamp=0.0, k=K_D435):
+    return DepthFrame.from_array(depth, k, stamp)
+
+
+def box_at(x, width=0.4, y=0.0, z0=0.0, z1=0.8):
+    return ((x, y - width / 2, z0), (x + 0.4, y + width / 2, z1))
+
+
+def test_bare_floor_never_triggers_but_a_box_does():
+    s = Sentinel(SentinelConfig(), MOUNT)
+    floor = to_z16(render(K_D435, MOUNT))
+    assert s.measure(frame(floor)).distance is None
+    no_removal = Sentinel(SentinelConfig(ground_tolerance=0.0, ground_slope_deg=0.0), MOUNT)
+    assert no_removal.measure(frame(floor)).near_px > 0  # the floor *is* under 1.2 m
+    r = s.measure(frame(to_z16(render(K_D435, MOUNT, [box_at(0.9, y=0.3)]))))
+    assert r.distance == pytest.approx(0.9, abs=0.03)
+    assert r.bearing_deg > 5 and 0.0 < r.height < 0.8
+    assert r.point_base[0] == pytest.approx(0.9, abs=0.03)
+
+
+def test_float_metres_and_z16_agree():
+    depth = render(K_D435, MOUNT, [box_at(1.0)])
+    s = Sentinel(SentinelConfig(), MOUNT)
+    a, b = s.measure(frame(depth)), s.measure(frame(to_z16(depth)))
+    assert a.distance == pytest.approx(b.distance, abs=0.005)
+
+
+def test_box_beyond_trigger_distance_and_outside_corridor_are_ignored():
+    s = Sentinel(SentinelConfig(), MOUNT)
+    assert s.measure(frame(render(K_D435, MOUNT, [box_at(1.6)]))).distance is None
+    assert s.measure(frame(render(K_D435, MOUNT, [box_at(0.6, y=1.3)]))).distance is None
+
+
+def test_speckle_pixels_never_trigger():
+    depth = render(K_D435, MOUNT)
+    rng = np.random.default_rng(1)
+    vs, us = rng.integers(0, 480, 400), rng.integers(0, 848, 400)
+    depth[vs, us] = 0.5  # 400 isolated near pixels: more than min_cluster_px, no cluster
+    assert Sentinel(SentinelConfig(), MOUNT).measure(frame(depth)).distance is None
+
+
+def test_overhang_above_robot_camera_height_is_reported_with_its_height():
+    beam = ((0.8, -0.5, 0.7), (1.0, 0.5, 0.9))  # a bar at 0.7-0.9 m
+    mount = CameraMount(height=0.4, pitch=math.radians(-15))  # looking up a little
+    r = Sentinel(SentinelConfig(), mount).measure(frame(render(K_D435, mount, [beam])))
+    assert r.distance == pytest.approx(0.8, abs=0.05) and r.height > 0.6
+
+
+def test_debounce_hysteresis_and_release():
+    cfg = SentinelConfig(debounce_frames=2, release_frames=2, release_margin=0.2)
+    s = Sentinel(cfg, MOUNT)
+    near = frame(render(K_D435, MOUNT, [box_at(1.0)]))
+    just_beyond = frame(render(K_D435, MOUNT, [box_at(1.3)]))  # inside the release band
+    far = frame(render(K_D435, MOUNT, [box_at(2.0)]))
+    assert s.process(near)[1] == []  # first frame: debounced
+    (ev,) = s.process(near)[1]
+    assert isinstance(ev, HazardEvent) and ev.onset and ev.hazard_id == 1
+    update = s.process(just_beyond)[1]  # still held by hysteresis
+    assert isinstance(update[0], HazardEvent) and not update[0].onset
+    assert s.process(far)[1] == []
+    (clear,) = s.process(far)[1]
+    assert isinstance(clear, ClearEvent) and clear.hazard_id == 1
+    assert not s.active
+
+
+def test_covered_lens_is_blind_not_clear():
+    s = Sentinel(SentinelConfig(blind_frames=2), MOUNT)
+    covered = frame(np.zeros((480, 848), np.uint16))
+    assert s.process(covered)[1] == []
+    (ev,) = s.process(covered)[1]
+    assert isinstance(ev, BlindEvent) and ev.valid_fraction == 0.0
+    ok = frame(to_z16(render(K_D435, MOUNT)))
+    s.process(ok)
+    assert isinstance(s.process(ok)[1][0], SightRestoredEvent)
+
+
+def test_nan_and_inf_float_depth_are_no_reading():
+    depth = render(K_D435, MOUNT, [box_at(0.9)])
+    depth[:, ::2] = np.nan
+    depth[::3] = np.inf
+    r = Sentinel(SentinelConfig(), MOUNT).measure(frame(depth))
+    assert r.distance == pytest.approx(0.9, abs=0.05)
+
+
+# Real frames, camera about 0.1 m above the floor, roughly level. Looked at by eye: every
+# frame but 000005 (door and shelves beyond 1.2 m) and 000006 (rocking chair beyond 1.2 m)
+# has an obstacle within 1.2 m in the walking corridor.
+REAL_TRIGGERS = {"000000", "000001", "000002", "000003", "000004", "000007", "000008", "000009"}
+
+
+def test_real_frames_trigger_on_obstacles_not_on_bare_floor():
+    k = Intrinsics.from_json(DATA / "cam_params_realsense.json")
+    mount = CameraMount(height=0.1)
+    triggered = set()
+    for path in sorted((DATA / "depth").glob("*.png")):
+        depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        r = Sentinel(SentinelConfig(), mount).measure(DepthFrame.from_array(depth, k, 0.0))
+        if r.distance is not None:
+            triggered.add(path.stem)
+            assert 0.3 < r.distance < 1.2
+    assert triggered == REAL_TRIGGERS
+    # without floor removal, the bare floor of 000005 and 000006 triggers
+    bare = Sentinel(SentinelConfig(ground_tolerance=0.0, ground_slope_deg=0.0), mount)
+    depth = cv2.imread(str(DATA / "depth" / "000006.png"), cv2.IMREAD_UNCHANGED)
+    assert bare.measure(DepthFrame.from_array(depth, k, 0.0)).distance is not None
