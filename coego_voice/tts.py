@@ -1,0 +1,157 @@
+"""Text to speech: pyttsx3 (espeak-ng) on one dedicated thread, synthesizing into memory.
+
+pyttsx3 on Linux has traps: `say()` needs `aplay` and fails silently without it; an engine
+reused after `runAndWait` can write an empty file; run loops are per thread. So synthesis goes
+through `save_to_file` into a temporary WAV on a thread that owns the engine, every result is
+checked for audio, and an empty or failed result re-creates the engine and retries once.
+
+Example:
+    >>> tts = FakeSynthesizer()
+    >>> tts.synthesize("Chair ahead.").duration_s > 0
+    True
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import tempfile
+import threading
+from concurrent.futures import Future
+from pathlib import Path
+
+import numpy as np
+
+from coego_voice.audio import Audio, read_wav
+
+log = logging.getLogger(__name__)
+
+
+class TTSError(RuntimeError):
+    """Synthesis failed (after a retry with a fresh engine)."""
+
+
+class Synthesizer:
+    """Turns text into `Audio`. Implementations must be safe to call from any thread."""
+
+    name = "synth"
+
+    def synthesize(self, text: str, timeout: float = 5.0) -> Audio:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Stop background threads."""
+
+
+class FakeSynthesizer(Synthesizer):
+    """A tone of 0.3 s per word: deterministic, instant, for tests. `fail` makes it raise."""
+
+    name = "fake"
+
+    def __init__(self, sample_rate: int = 22050, fail: bool = False):
+        self.sample_rate = sample_rate
+        self.fail = fail
+        self.calls: list[str] = []
+
+    def synthesize(self, text: str, timeout: float = 5.0) -> Audio:
+        self.calls.append(text)
+        if self.fail:
+            raise TTSError("fake synthesizer told to fail")
+        n = int(0.3 * max(1, len(text.split())) * self.sample_rate)
+        t = np.arange(n) / self.sample_rate
+        return Audio((3000 * np.sin(2 * np.pi * 440 * t)).astype(np.int16), self.sample_rate)
+
+
+class Pyttsx3Synthesizer(Synthesizer):
+    """pyttsx3 + espeak-ng, one engine on one worker thread, results checked for audio."""
+
+    name = "pyttsx3"
+
+    def __init__(self, rate_wpm: int = 175, voice: str | None = None):
+        self.rate_wpm = rate_wpm
+        self.voice = voice
+        self._jobs: queue.Queue = queue.Queue()
+        self._tmp = Path(tempfile.mkdtemp(prefix="coego_tts_"))
+        ready: Future = Future()
+        self._thread = threading.Thread(target=self._run, args=(ready,), name="coego-tts",
+                                        daemon=True)
+        self._thread.start()
+        ready.result(timeout=20)  # raises TTSError if no engine can be made
+
+    def _new_engine(self):
+        import pyttsx3
+
+        try:
+            engine = pyttsx3.init("espeak")
+        except Exception as exc:  # RuntimeError, OSError: libespeak-ng missing
+            raise TTSError(f"pyttsx3/espeak-ng unavailable: {exc} (install espeak-ng)") from exc
+        try:  # the espeak driver prints "Audio saved to ..." for every file; keep stdout ours
+            import pyttsx3.drivers.espeak as espeak_driver
+
+            espeak_driver.print = lambda *args, **kwargs: None
+        except ImportError:
+            pass
+        engine.setProperty("rate", self.rate_wpm)
+        if self.voice:
+            engine.setProperty("voice", self.voice)
+        return engine
+
+    def _run(self, ready: Future) -> None:
+        try:
+            engine = self._new_engine()
+        except Exception as exc:
+            ready.set_exception(exc)
+            return
+        ready.set_result(True)
+        count = 0
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            text, future = job
+            if future.cancelled():
+                continue
+            for attempt in range(2):
+                count += 1
+                path = self._tmp / f"u{count}.wav"
+                try:
+                    engine.save_to_file(text, str(path))
+                    engine.runAndWait()
+                    audio = read_wav(path)
+                    if audio.samples.size == 0 or not np.any(audio.samples):
+                        raise TTSError(f"empty audio for {text!r}")
+                    future.set_result(audio)
+                    break
+                except Exception as exc:
+                    log.warning("TTS attempt %d failed (%s); re-creating the engine",
+                                attempt + 1, exc)
+                    try:
+                        engine = self._new_engine()
+                    except Exception as exc2:
+                        exc = exc2
+                    if attempt == 1:
+                        future.set_exception(TTSError(f"synthesis failed: {exc}"))
+                finally:
+                    path.unlink(missing_ok=True)
+
+    def synthesize(self, text: str, timeout: float = 5.0) -> Audio:
+        if not text.strip():
+            raise TTSError("nothing to say")
+        future: Future = Future()
+        self._jobs.put((text, future))
+        try:
+            return future.result(timeout=timeout)
+        except TimeoutError:
+            future.cancel()
+            raise TTSError(f"synthesis took longer than {timeout:.1f} s") from None
+
+    def close(self) -> None:
+        self._jobs.put(None)
+        self._thread.join(timeout=2)
+
+
+def make_synthesizer(kind: str = "pyttsx3", rate_wpm: int = 175) -> Synthesizer:
+    """`pyttsx3` (real speech) or `fake` (tones, for tests)."""
+    if kind == "fake":
+        return FakeSynthesizer()
+    return Pyttsx3Synthesizer(rate_wpm=rate_wpm)
