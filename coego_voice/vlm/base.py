@@ -1,0 +1,66 @@
+"""The describer interface and the geometric describer that needs no model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coego_voice.messages import HazardEvent
+from coego_voice.phrasing import direction_words, distance_words
+
+
+class DescriberError(RuntimeError):
+    """A describer failed; the loop falls back to the geometric sentence."""
+
+
+class Describer:
+    """`describe(image, prompt, hazard, deadline) -> text`; `deadline` is monotonic seconds.
+
+    Implementations should return early (with what they have) when the deadline passes.
+    """
+
+    name = "describer"
+    is_model = False
+
+    def describe(self, image: np.ndarray | None, prompt: str, hazard: HazardEvent,
+                 deadline: float) -> str:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Free the model."""
+
+
+class GeometricDescriber(Describer):
+    """What the depth camera alone can say: no name, just where."""
+
+    name = "geometric"
+
+    def describe(self, image, prompt, hazard, deadline) -> str:
+        return f"Obstacle, {distance_words(hazard.distance)} {direction_words(hazard.bearing_deg)}."
+
+
+def to_pil(image: np.ndarray):
+    """H x W x 3 uint8 RGB array -> PIL image (what HF processors take)."""
+    from PIL import Image
+
+    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 \
+            or image.dtype != np.uint8:
+        raise DescriberError(f"image must be H x W x 3 uint8, got "
+                             f"{getattr(image, 'shape', None)} {getattr(image, 'dtype', None)}")
+    return Image.fromarray(image)
+
+
+def chat_text(processor, prompt: str) -> str:
+    """The model's chat template with one image and the prompt, ready for generation."""
+    messages = [{"role": "user", "content": [{"type": "image"}, {"type": "text", "text": prompt}]}]
+    if getattr(processor, "chat_template", None):
+        return processor.apply_chat_template(messages, add_generation_prompt=True)
+    return f"User:<image>{prompt}<end_of_utterance>\nAssistant:"
+
+
+def small_image_budget(processor, longest_edge: int) -> None:
+    """No image splitting and one patch of the encoder's size: SmolVLM then spends 64 image
+    tokens instead of ~1,000 on a tiled 2048 px upscale."""
+    ip = processor.image_processor
+    ip.do_image_splitting = False
+    ip.size = {"longest_edge": longest_edge}
+    ip.max_image_size = {"longest_edge": longest_edge}

@@ -1,0 +1,140 @@
+"""Export an Idefics3/SmolVLM transformers checkpoint to the three ONNX parts that
+`OnnxDescriber` runs (same names and signatures as the published SmolVLM exports), and
+quantize them with onnxruntime's dynamic int8 quantization.
+
+The vision part re-states the encoder's patch-position bucketing with `floor` (the exporter
+cannot trace `bucketize` into valid ONNX) and builds the patch mask with a reshape instead of
+`unfold`; on full and partial masks it matches `get_image_features` to float precision.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from coego_voice.registry import ONNX_PARTS, onnx_file
+
+
+def _modules(model):
+    import torch
+    from transformers import DynamicCache
+
+    text_cfg = model.config.text_config
+    layers = text_cfg.num_hidden_layers
+
+    class Vision(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.m = model
+
+        def forward(self, pixel_values, pixel_attention_mask):
+            b, n, c, h, w = pixel_values.shape
+            pv = pixel_values.reshape(b * n, c, h, w)
+            vm = self.m.model.vision_model
+            emb = vm.embeddings
+            p, side = emb.patch_size, emb.num_patches_per_side
+            pm = pixel_attention_mask.reshape(b * n, h // p, p, w // p, p).to(torch.int32)
+            pm = pm.sum(dim=(2, 4)) > 0
+            x = emb.patch_embedding(pv).flatten(2).transpose(1, 2)
+            nb_h = pm[:, :, 0].sum(dim=1).to(torch.float32)
+            nb_w = pm[:, 0, :].sum(dim=1).to(torch.float32)
+            hi = torch.arange(pm.shape[1], dtype=torch.float32)
+            wi = torch.arange(pm.shape[2], dtype=torch.float32)
+            bh = torch.clamp(torch.floor(hi[None] / nb_h[:, None] * side), max=side - 1)
+            bw = torch.clamp(torch.floor(wi[None] / nb_w[:, None] * side), max=side - 1)
+            pos = (bh.to(torch.int64)[:, :, None] * side + bw.to(torch.int64)[:, None, :])
+            flat = pm.reshape(pv.shape[0], -1)
+            pos = torch.where(flat, pos.reshape(pv.shape[0], -1), torch.zeros_like(flat, dtype=torch.int64))
+            x = x + emb.position_embedding(pos)
+            additive = torch.where(flat, 0.0, torch.finfo(torch.float32).min)[:, None, None, :]
+            hidden = vm.encoder(inputs_embeds=x, attention_mask=additive).last_hidden_state
+            return self.m.model.connector(vm.post_layernorm(hidden))
+
+    class Embed(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.e = model.get_input_embeddings()
+
+        def forward(self, input_ids):
+            return self.e(input_ids)
+
+    class Decoder(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.m = model
+
+        def forward(self, inputs_embeds, attention_mask, position_ids, *past):
+            cache = DynamicCache()
+            for i in range(layers):
+                cache.update(past[2 * i], past[2 * i + 1], i)
+            out = self.m.model.text_model(inputs_embeds=inputs_embeds,
+                                          attention_mask=attention_mask,
+                                          position_ids=position_ids, cache=cache, use_cache=True)
+            logits = self.m.lm_head(out.last_hidden_state)
+            presents = []
+            for i in range(layers):
+                presents += [cache.layers[i].keys, cache.layers[i].values]
+            return (logits, *presents)
+
+    return Vision(), Embed(), Decoder()
+
+
+def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = True,
+                opset: int = 17) -> Path:
+    """Write `out_dir/onnx/{part}.onnx` (+ `_int8` variants) and the processor files."""
+    import torch
+    from transformers import AutoModelForImageTextToText, AutoProcessor
+
+    checkpoint, out_dir = Path(checkpoint), Path(out_dir)
+    (out_dir / "onnx").mkdir(parents=True, exist_ok=True)
+    model = AutoModelForImageTextToText.from_pretrained(
+        checkpoint, local_files_only=True, attn_implementation="eager").eval()
+    AutoProcessor.from_pretrained(checkpoint, local_files_only=True).save_pretrained(out_dir)
+    shutil.copy(checkpoint / "config.json", out_dir / "config.json")
+    vision, embed, decoder = _modules(model)
+    vcfg, tcfg = model.config.vision_config, model.config.text_config
+    heads = tcfg.num_attention_heads
+    kv, hd = getattr(tcfg, "num_key_value_heads", heads), tcfg.hidden_size // heads
+    size = vcfg.image_size
+    layers = tcfg.num_hidden_layers
+    past_names = [f"past_key_values.{i}.{k}" for i in range(layers) for k in ("key", "value")]
+    present_names = [f"present.{i}.{k}" for i in range(layers) for k in ("key", "value")]
+    common = dict(dynamo=False, opset_version=opset)
+    with torch.no_grad():
+        torch.onnx.export(
+            vision, (torch.rand(1, 1, 3, size, size), torch.ones(1, 1, size, size, dtype=torch.bool)),
+            str(onnx_file(out_dir, "vision_encoder", "fp32")),
+            input_names=["pixel_values", "pixel_attention_mask"], output_names=["image_features"],
+            dynamic_axes={"pixel_values": {0: "batch", 1: "images"},
+                          "pixel_attention_mask": {0: "batch", 1: "images"},
+                          "image_features": {0: "images"}}, **common)
+        torch.onnx.export(
+            embed, (torch.tensor([[1, 2, 3]]),), str(onnx_file(out_dir, "embed_tokens", "fp32")),
+            input_names=["input_ids"], output_names=["inputs_embeds"],
+            dynamic_axes={"input_ids": {0: "batch", 1: "sequence"},
+                          "inputs_embeds": {0: "batch", 1: "sequence"}}, **common)
+        dynamic = {"inputs_embeds": {0: "batch", 1: "sequence"},
+                   "attention_mask": {0: "batch", 1: "total"},
+                   "position_ids": {0: "batch", 1: "sequence"},
+                   "logits": {0: "batch", 1: "sequence"}}
+        dynamic.update({n: {0: "batch", 2: "past"} for n in past_names})
+        dynamic.update({n: {0: "batch", 2: "total"} for n in present_names})
+        torch.onnx.export(
+            decoder, (torch.rand(1, 3, tcfg.hidden_size), torch.ones(1, 5, dtype=torch.long),
+                      torch.tensor([[2, 3, 4]]), *[torch.rand(1, kv, 2, hd) for _ in past_names]),
+            str(onnx_file(out_dir, "decoder_model_merged", "fp32")),
+            input_names=["inputs_embeds", "attention_mask", "position_ids", *past_names],
+            output_names=["logits", *present_names], dynamic_axes=dynamic, **common)
+    if quantize:
+        quantize_int8(out_dir)
+    return out_dir
+
+
+def quantize_int8(out_dir: str | Path) -> None:
+    """Dynamic int8 weight quantization of each fp32 part -> `<part>_int8.onnx`."""
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    out_dir = Path(out_dir)
+    for part in ONNX_PARTS:
+        quantize_dynamic(str(onnx_file(out_dir, part, "fp32")), str(onnx_file(out_dir, part, "int8")),
+                         weight_type=QuantType.QInt8)

@@ -1,0 +1,107 @@
+"""VLM back-ends on a tiny random SmolVLM built here: the real loading code, real files."""
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from coego_voice.messages import HazardEvent
+from coego_voice.registry import ManifestError, find_weights, get_spec, load_manifest
+from coego_voice.vlm import GeometricDescriber, make_describer
+from coego_voice.vlm.base import DescriberError
+from tiny_models import IMAGE_TOKENS, build_tiny_smolvlm
+
+pytest.importorskip("torch")
+pytest.importorskip("transformers")
+
+HAZARD = HazardEvent(0.0, 1, True, 0.9, (0.9, 0.1, 0.3), 6.0, 0.3, 0.9, 900, (320, 240))
+IMAGE = np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8)
+PROMPT = "An obstacle is very close. Briefly describe what it is and its relative position."
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return build_tiny_smolvlm(tmp_path_factory.mktemp("tiny") / "tiny-smolvlm")
+
+
+@pytest.fixture(scope="module")
+def tiny_onnx(tiny, tmp_path_factory):
+    from coego_voice.vlm.export import export_onnx
+
+    out = tmp_path_factory.mktemp("onnx") / "tiny-onnx"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        export_onnx(tiny, out, quantize=True)
+    return out
+
+
+def test_transformers_backend_generates_within_token_budget(tiny):
+    from coego_voice.vlm.hf import TransformersDescriber
+
+    d = TransformersDescriber(tiny, max_new_tokens=6)
+    text = d.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30)
+    assert isinstance(text, str)
+    assert 1 <= d.last_stats["new_tokens"] <= 6
+    ids = d.processor(text="User:<image>x", images=[IMAGE], return_tensors="pt")["input_ids"]
+    assert int((ids == d.model.config.image_token_id).sum()) == IMAGE_TOKENS  # no splitting
+    with pytest.raises(DescriberError, match="deadline"):
+        d.describe(IMAGE, PROMPT, HAZARD, time.monotonic() - 1)
+    with pytest.raises(DescriberError, match="colour"):
+        d.describe(None, PROMPT, HAZARD, time.monotonic() + 30)
+
+
+def test_transformers_backend_dynamic_int8(tiny):
+    from coego_voice.vlm.hf import TransformersDescriber
+
+    d = TransformersDescriber(tiny, max_new_tokens=4, quantize_int8=True)
+    assert "quantized.dynamic" in type(d.model.lm_head).__module__
+    assert isinstance(d.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30), str)
+
+
+def test_onnx_export_matches_transformers_greedy_and_int8_runs(tiny, tiny_onnx):
+    from coego_voice.vlm.hf import TransformersDescriber
+    from coego_voice.vlm.onnx import OnnxDescriber
+
+    ref = TransformersDescriber(tiny, max_new_tokens=8)
+    fp32 = OnnxDescriber(tiny_onnx, variant="fp32", max_new_tokens=8)
+    expected = ref.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30)
+    assert fp32.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30) == expected
+    assert fp32.last_stats["new_tokens"] == ref.last_stats["new_tokens"]
+    int8 = OnnxDescriber(tiny_onnx, variant="int8", max_new_tokens=8)
+    assert (tiny_onnx / "onnx" / "decoder_model_merged_int8.onnx").stat().st_size < \
+        (tiny_onnx / "onnx" / "decoder_model_merged.onnx").stat().st_size
+    assert isinstance(int8.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30), str)
+    # a deadline already passed still returns (at most one token), never hangs
+    int8.describe(IMAGE, PROMPT, HAZARD, time.monotonic() - 1)
+    assert int8.last_stats["new_tokens"] <= 1
+
+
+def test_registry_finds_weights_via_env_and_falls_back_with_one_line(tiny_onnx, tmp_path,
+                                                                     monkeypatch):
+    spec = get_spec("smolvlm-256m-onnx")
+    monkeypatch.setenv("COEGO_MODELS_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "hub"))
+    lines = []
+    d = make_describer("smolvlm-256m-onnx", notice=lines.append)
+    assert isinstance(d, GeometricDescriber)
+    assert len(lines) == 1 and "smolvlm-256m-onnx" in lines[0] and "geometric" in lines[0]
+    assert str(tmp_path / "empty") in lines[0]
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "smolvlm-256m-onnx").symlink_to(tiny_onnx)
+    monkeypatch.setenv("COEGO_MODELS_DIR", str(tmp_path / "models"))
+    assert find_weights(spec) == tmp_path / "models" / "smolvlm-256m-onnx"
+    d = make_describer("smolvlm-256m-onnx", notice=lines.append)
+    assert d.is_model and d.name.startswith("onnx:")
+
+
+def test_broken_manifest_names_file_and_field(tmp_path):
+    bad = tmp_path / "manifest.toml"
+    bad.write_text('[[model]]\nid = "x"\nbackend = "tensorflow"\nvariant = "fp32"\n')
+    with pytest.raises(ManifestError, match=r"manifest.toml: model\[0\].backend"):
+        load_manifest(bad)
+    bad.write_text("not toml [")
+    with pytest.raises(ManifestError, match="not valid TOML"):
+        load_manifest(bad)
+    with pytest.raises(ManifestError, match="unknown model"):
+        get_spec("gpt-17")
