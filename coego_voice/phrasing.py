@@ -22,6 +22,7 @@ image picture photo scene view camera obstacle object thing something item left 
 centre middle side relative position located directly straight approximately about around
 roughly just slightly meter meters metre metres foot feet inch inches cm m away distance
 and with which what where briefly describe there's it’s up down top bottom behind beside next
+half one two three four five six seven eight nine ten
 """.split())
 _REFUSALS = re.compile(r"\b(sorry|cannot|can't|unable|not sure|no obstacle|nothing|"
                        r"path is clear|way is clear|all clear)\b")

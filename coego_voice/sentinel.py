@@ -117,6 +117,7 @@ def build_tables(intrinsics: Intrinsics, mount: CameraMount, cfg: SentinelConfig
 
 
 _BRIDGE = np.ones((3, 3), np.uint8)
+_CLUSTER_STEP = 2
 
 
 class Sentinel:
@@ -170,33 +171,37 @@ class Sentinel:
         return self._nearest_cluster(frame, tab, roi, near, near_px, valid_fraction)
 
     def _nearest_cluster(self, frame, tab, roi, near, near_px, valid_fraction) -> Reading:
+        # Cluster analysis on a 2x2-decimated grid: only reached when enough pixels are near,
+        # and the obstacle's extent, not its pixel detail, is what matters here.
+        step = _CLUSTER_STEP
+        small = np.ascontiguousarray(near[::step, ::step])
+        min_px = max(1, self._min_px // (step * step))
         # label on a dilated mask so 1-px holes (speckle dropouts, stripes) do not split an
         # object, but size each cluster by its own near pixels
-        bridged = cv2.dilate(near, _BRIDGE)
-        count, labels = cv2.connectedComponents(bridged, connectivity=8)
-        own = labels[near > 0]
+        count, labels = cv2.connectedComponents(cv2.dilate(small, _BRIDGE), connectivity=8)
+        keep = small > 0
+        own = labels[keep]
         sizes = np.bincount(own, minlength=count)
-        big = np.flatnonzero(sizes[1:] >= self._min_px) + 1
-        if big.size == 0:
+        sizes[0] = 0
+        big = sizes >= min_px
+        if not big.any():
             return Reading(frame.stamp, valid_fraction, near_px)
-        labels = np.where(near > 0, labels, 0)
-        best: tuple | None = None
-        for label in big:  # few components: clusters, not pixels
-            vs, us = np.nonzero(labels == label)
-            depth = roi[vs, us].astype(np.float32) * np.float32(tab.scale)
-            ranges = depth * tab.range_per_depth[vs, us]
-            k = min(len(ranges) - 1, int(len(ranges) * self.cfg.percentile / 100.0))
-            idx = np.argpartition(ranges, k)[k]
-            if best is None or ranges[idx] < best[0]:
-                best = (float(ranges[idx]), vs[idx], us[idx], float(depth[idx]), len(ranges))
-        rng, v, u, depth, size = best
-        point = tab.origin + tab.rays_base[v, u].astype(np.float64) * depth
+        member = big[own]  # near pixels that belong to a big cluster
+        vs, us = np.nonzero(keep)
+        vs, us = vs[member] * step, us[member] * step
+        depth = roi[vs, us].astype(np.float32) * np.float32(tab.scale)
+        ranges = depth * tab.range_per_depth[vs, us]
+        k = min(len(ranges) - 1, int(len(ranges) * self.cfg.percentile / 100.0))
+        idx = np.argpartition(ranges, k)[k]
+        v, u = vs[idx], us[idx]
+        point = tab.origin + tab.rays_base[v, u].astype(np.float64) * float(depth[idx])
         full_v = tab.rows.start + v * tab.rows.step
         full_u = tab.cols.start + u
-        return Reading(frame.stamp, valid_fraction, near_px, rng,
+        cluster_px = int(sizes[own[member][idx]]) * step * step * self.cfg.row_step
+        return Reading(frame.stamp, valid_fraction, near_px, float(ranges[idx]),
                        (float(point[0]), float(point[1]), float(point[2])),
                        math.degrees(math.atan2(point[1], point[0])), float(point[2]),
-                       size * self.cfg.row_step, (int(full_u), int(full_v)))
+                       cluster_px, (int(full_u), int(full_v)))
 
     def process(self, frame: DepthFrame) -> tuple[Reading, list[SentinelEvent]]:
         """Measure one frame and update the state machine; returns the reading and events."""
@@ -235,6 +240,16 @@ class Sentinel:
                     self._blind = False
                     events.append(SightRestoredEvent(reading.stamp, reading.valid_fraction))
         return reading, events
+
+    def reset(self, stamp: float) -> list[SentinelEvent]:
+        """Forget the scene (a replayed still ends, the camera was swapped): clears an
+        active hazard explicitly so downstream state follows."""
+        events: list[SentinelEvent] = []
+        if self._active:
+            events.append(ClearEvent(stamp, self._hazard_id, 0.0))
+        self._active = self._blind = False
+        self._hits = self._misses = self._blind_count = self._sight_count = 0
+        return events
 
     def _hazard(self, r: Reading, onset: bool) -> HazardEvent:
         return HazardEvent(r.stamp, self._hazard_id, onset, r.distance, r.point_base,

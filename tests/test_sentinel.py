@@ -12,7 +12,7 @@ from coego_nav.geometry import CameraMount, Intrinsics
 from coego_voice.config import SentinelConfig
 from coego_voice.messages import BlindEvent, ClearEvent, HazardEvent, SightRestoredEvent
 from coego_voice.sentinel import Sentinel
-from scenes import K_D435, render, to_z16
+from coego_nav.raycast import K_D435, render, to_z16
 
 MOUNT = CameraMount(height=0.4, pitch=math.radians(10))
 DATA = Path(__file__).resolve().parents[1] / "coego_voice" / "data" / "realsense_floor"

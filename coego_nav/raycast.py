@@ -1,5 +1,11 @@
-"""Tiny synthetic depth scenes for the tests: a floor and axis-aligned boxes, ray-cast
-exactly from a camera mount (the simulator issue grows this into the full harness)."""
+"""A minimal exact ray caster for synthetic depth: a floor and axis-aligned boxes seen from a
+camera mount. Used by the tests and `coego bench`; the simulator grows it into full scenes.
+
+Example:
+    >>> depth = render(K_D435, CameraMount(height=0.4), [((1.0, -0.2, 0.0), (1.4, 0.2, 0.8))])
+    >>> round(float(depth[240, 424]), 2)
+    1.0
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ import numpy as np
 from coego_nav.depth import pixel_rays
 from coego_nav.geometry import CameraMount, Intrinsics
 
+#: A D435i-like depth camera at 848x480 (about 90 x 60 degrees).
 K_D435 = Intrinsics(424.0, 424.0, 423.5, 239.5, 848, 480)
 
 

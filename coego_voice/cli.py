@@ -1,0 +1,43 @@
+"""The `coego` command: one console script, one sub-command per module.
+
+Example:
+    coego demo
+    coego replay DIR --height 0.1 --stills
+    coego bench --json
+    coego models list
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS = {
+    "demo": ("coego_voice.demo", "the main job on the embedded defaults (no hardware, no weights)"),
+    "replay": ("coego_voice.replay", "run the loop over a folder of depth/colour images"),
+    "bench": ("coego_voice.bench", "latency figures against their targets (--json)"),
+    "models": ("coego_voice.models_cmd", "the supported VLMs and where their weights are"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: coego COMMAND [options]   (coego COMMAND --help for each)", "", "commands:"]
+    lines += [f"  {name:8s} {help_}" for name, (_, help_) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"coego: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,286 @@
+"""The voice loop: depth frame -> sentinel -> narrator -> describer / speech, with every
+decision written as a JSON-able record.
+
+One thread owns the loop (`step`, `poll`, `on_arbiter`); the describer runs on a single
+worker thread, so at most one request is in flight and a hung model cannot stall the loop:
+past its timeout the loop speaks the geometric sentence and keeps going. Bad frames and
+failing speech are logged and counted, never raised.
+
+Example:
+    >>> loop = VoiceLoop.for_tests()
+    >>> loop.step_array(np.zeros((480, 848), np.uint16), K_D435, stamp=0.0)[0]["event"]
+    'frame'
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+
+from coego_nav.depth import ColorFrame, DepthFrame, DepthFrameError
+from coego_nav.geometry import Intrinsics
+from coego_nav.raycast import K_D435  # noqa: F401 - used by the docstring example
+from coego_voice.audio import Audio, AudioSink, NullSink, WavFileSink, pan
+from coego_voice.config import VoiceConfig
+from coego_voice.messages import (
+    BlindEvent, ClearEvent, Description, HazardEvent, SightRestoredEvent, height_band,
+)
+from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
+from coego_voice.phrasing import height_words, urgent_cache_keys
+from coego_voice.prompts import Prompt, load_prompt
+from coego_voice.sentinel import Sentinel
+from coego_voice.tts import FakeSynthesizer, Synthesizer, TTSError
+from coego_voice.vlm.base import Describer, GeometricDescriber
+
+log = logging.getLogger(__name__)
+
+
+class VoiceLoop:
+    """Wires the stages together; `records` collects what happened, for logs and tests."""
+
+    def __init__(self, config: VoiceConfig, describer: Describer, synthesizer: Synthesizer,
+                 sink: AudioSink, clock: Callable[[], float] = time.monotonic,
+                 prompt: Prompt | None = None, sync_describe: bool = False):
+        self.config = config
+        self.clock = clock
+        self.sentinel = Sentinel(config.sentinel, config.mount.to_mount())
+        self.narrator = Narrator(config.narration, config.sentinel, clock=clock)
+        self.describer = describer
+        self.geometric = GeometricDescriber()
+        self.synth = synthesizer
+        self.sink = sink
+        self.prompt = prompt or load_prompt(config.vlm.prompt)
+        self.sync_describe = sync_describe
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="coego-vlm")
+        self._job: tuple[Future, RequestDescription, float] | None = None
+        self._colors: deque[ColorFrame] = deque(maxlen=30)
+        self._bad_frames = 0
+        self.records: list[dict] = []
+        self.counters = {"frames": 0, "bad_frames": 0, "spoken": 0, "dropped": 0,
+                         "tts_failures": 0, "describer_failures": 0, "words": 0}
+        self.cache: dict[str, Audio] = {}
+        self._build_cache()
+
+    @classmethod
+    def for_tests(cls, config: VoiceConfig | None = None, **kwargs) -> VoiceLoop:
+        """Fakes everywhere: geometric describer, tone synthesizer, null sink."""
+        from coego_voice.config import load_config
+
+        kwargs.setdefault("describer", GeometricDescriber())
+        kwargs.setdefault("synthesizer", FakeSynthesizer())
+        kwargs.setdefault("sink", NullSink())
+        return cls(config or load_config(None), **kwargs)
+
+    def _build_cache(self) -> None:
+        """Synthesize every urgent cue at start-up so the fast path is a lookup."""
+        for key, text in urgent_cache_keys().items():
+            try:
+                self.cache[key] = self.synth.synthesize(text)
+            except TTSError as exc:
+                log.error("could not pre-synthesize %r: %s", text, exc)
+                self.counters["tts_failures"] += 1
+
+    # -- inputs -------------------------------------------------------------------------------
+    def push_color(self, frame: ColorFrame) -> None:
+        """Keep recent colour frames to match against the triggering depth frame."""
+        self._colors.append(frame)
+
+    def step_array(self, depth, intrinsics: Intrinsics, stamp: float,
+                   depth_scale: float = 0.001) -> list[dict]:
+        """Validate a raw depth array and step; a bad array is logged and counted, and enough
+        of them in a row make the loop blind (the user is told)."""
+        try:
+            frame = DepthFrame.from_array(depth, intrinsics, stamp, depth_scale=depth_scale)
+        except DepthFrameError as exc:
+            return self._bad_frame(stamp, str(exc))
+        return self.step(frame)
+
+    def step(self, frame: DepthFrame) -> list[dict]:
+        """Process one depth frame; returns the records it produced."""
+        start = len(self.records)
+        t0 = time.perf_counter()
+        self.counters["frames"] += 1
+        self._bad_frames = 0
+        reading, events = self.sentinel.process(frame)
+        sentinel_ms = (time.perf_counter() - t0) * 1e3
+        self._record(frame.stamp, "frame", valid_fraction=round(reading.valid_fraction, 3),
+                     distance_m=None if reading.distance is None else round(reading.distance, 3),
+                     sentinel_ms=round(sentinel_ms, 3))
+        for event in events:
+            self._record_event(event)
+            self._act(self.narrator.handle(event), t0)
+        self.poll()
+        return self.records[start:]
+
+    def end_scene(self, stamp: float) -> list[dict]:
+        """The scene is over (replayed stills): clear the sentinel and what depends on it."""
+        start = len(self.records)
+        for event in self.sentinel.reset(stamp):
+            self._record_event(event)
+            self._act(self.narrator.handle(event), time.perf_counter())
+        return self.records[start:]
+
+    def on_arbiter(self, event) -> list[dict]:
+        """The nav module's hook: keep speech coherent with what the robot does."""
+        start = len(self.records)
+        self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking)
+        self._act(self.narrator.handle(event), time.perf_counter())
+        return self.records[start:]
+
+    def poll(self) -> None:
+        """Collect a finished (or overdue) description and let time-based rules run."""
+        if self._job is not None:
+            future, request, started = self._job
+            now = self.clock()
+            timeout = self.config.vlm.timeout_s
+            if future.done():
+                self._job = None
+                self._deliver(request, future, started)
+            elif now - started > timeout:
+                self._job = None  # the worker may still be stuck; it is not waited for
+                self.counters["describer_failures"] += 1
+                self._fallback(request, f"describer overran its {timeout:.1f} s timeout")
+        self._act(self.narrator.tick(), time.perf_counter())
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self.sink.close()
+        self.synth.close()
+
+    # -- actions ------------------------------------------------------------------------------
+    def _act(self, actions, t0: float) -> None:
+        for action in actions:
+            if isinstance(action, Speak):
+                self._speak(action, t0)
+            elif isinstance(action, RequestDescription):
+                self._request(action)
+            elif isinstance(action, Drop):
+                self.counters["dropped"] += 1
+                self._record(self.clock(), "drop", reason=action.reason, text=action.text,
+                             hazard_id=action.hazard_id)
+
+    def _speak(self, action: Speak, t0: float) -> None:
+        u = action.utterance
+        audio = self.cache.get(u.cache_key) if u.cache_key else None
+        cached = audio is not None
+        error = ""
+        if audio is None:
+            try:
+                audio = self.synth.synthesize(u.text)
+            except TTSError as exc:
+                error = str(exc)
+                self.counters["tts_failures"] += 1
+                log.error("TTS failed for %r: %s", u.text, exc)
+        if audio is not None and self.config.audio.pan_by_bearing and u.bearing_deg is not None:
+            audio = pan(audio, u.bearing_deg)
+        ready_ms = (time.perf_counter() - t0) * 1e3
+        if audio is not None:
+            try:
+                if action.interrupt:
+                    self.sink.stop()
+                self.sink.play(audio, label=u.text)
+            except Exception as exc:  # a broken device must not take the loop down
+                error = f"audio sink failed: {exc}"
+                log.error("%s; writing speech to WAV files instead", error)
+                self.sink = WavFileSink(self.config.audio.wav_dir)
+                self.sink.play(audio, label=u.text)
+        self.counters["spoken"] += 1
+        self.counters["words"] += u.words
+        self._record(u.stamp, "speak", text=u.text, priority=u.priority.name.lower(),
+                     interrupt=action.interrupt, cached=cached, hazard_id=u.hazard_id,
+                     reason=u.reason, audio_ready_ms=round(ready_ms, 3), error=error,
+                     duration_s=None if audio is None else round(audio.duration_s, 2))
+
+    def _color_for(self, stamp: float) -> ColorFrame | None:
+        tolerance = self.config.narration.color_tolerance_s
+        best = min(self._colors, key=lambda c: abs(c.stamp - stamp), default=None)
+        if best is None or abs(best.stamp - stamp) > tolerance:
+            return None
+        return best
+
+    def _request(self, action: RequestDescription) -> None:
+        h = action.hazard
+        color = self._color_for(h.stamp)
+        if color is None or not self.describer.is_model:
+            reason = "no colour frame close enough" if color is None else "no model"
+            self._fallback(action, reason, record_error=color is None and self.describer.is_model)
+            return
+        band = height_band(h.height, self.config.narration.user_height)
+        prompt = self.prompt.render(distance=f"{h.distance:.1f} m", side=h.side,
+                                    height=height_words(band) or "leg")
+        self._record(self.clock(), "describe", hazard_id=h.hazard_id, model=self.describer.name,
+                     color_offset_ms=round((color.stamp - h.stamp) * 1e3, 1))
+        started = self.clock()
+        if self.sync_describe:
+            future: Future = Future()
+            try:
+                future.set_result(self.describer.describe(color.rgb, prompt, h, action.deadline))
+            except Exception as exc:
+                future.set_exception(exc)
+            self._deliver(action, future, started)
+            return
+        if self._job is not None:  # the worker is still stuck on an overdue request
+            self._fallback(action, "describer busy")
+            return
+        self._job = (self._pool.submit(self.describer.describe, color.rgb, prompt, h,
+                                       action.deadline), action, started)
+
+    def _deliver(self, request: RequestDescription, future: Future, started: float) -> None:
+        latency = self.clock() - started
+        try:
+            text = future.result()
+        except Exception as exc:
+            self.counters["describer_failures"] += 1
+            log.warning("describer %s failed: %s", self.describer.name, exc)
+            self._fallback(request, f"describer failed: {exc}")
+            return
+        self._record(self.clock(), "description", hazard_id=request.hazard.hazard_id, text=text,
+                     source=self.describer.name, latency_s=round(latency, 3))
+        description = Description(self.clock(), request.hazard.hazard_id, text,
+                                  self.describer.name, latency)
+        self._act(self.narrator.handle(description), time.perf_counter())
+
+    def _fallback(self, request: RequestDescription, reason: str,
+                  record_error: bool = True) -> None:
+        h = request.hazard
+        text = self.geometric.describe(None, "", h, request.deadline)
+        self._record(self.clock(), "description", hazard_id=h.hazard_id, text=text,
+                     source="geometric", reason=reason, error=reason if record_error else "")
+        description = Description(self.clock(), h.hazard_id, text, "geometric", 0.0, reason)
+        self._act(self.narrator.handle(description), time.perf_counter())
+
+    # -- records ------------------------------------------------------------------------------
+    def _bad_frame(self, stamp: float, error: str) -> list[dict]:
+        start = len(self.records)
+        self.counters["bad_frames"] += 1
+        self._bad_frames += 1
+        log.warning("bad depth frame: %s", error)
+        self._record(stamp if isinstance(stamp, (int, float)) else None, "bad_frame", error=error)
+        if self._bad_frames == self.config.sentinel.blind_frames:
+            event = BlindEvent(self.clock(), 0.0, f"bad depth frames: {error}")
+            self._record_event(event)
+            self._act(self.narrator.handle(event), time.perf_counter())
+        self.poll()
+        return self.records[start:]
+
+    def _record_event(self, event) -> None:
+        if isinstance(event, HazardEvent):
+            self._record(event.stamp, "trigger" if event.onset else "hazard", **event.to_json())
+        elif isinstance(event, ClearEvent):
+            self._record(event.stamp, "clear", hazard_id=event.hazard_id)
+        elif isinstance(event, BlindEvent):
+            self._record(event.stamp, "blind", valid_fraction=round(event.valid_fraction, 3),
+                         reason=event.reason)
+        elif isinstance(event, SightRestoredEvent):
+            self._record(event.stamp, "sight_restored")
+
+    def _record(self, stamp, event: str, **fields) -> None:
+        self.records.append({"t": None if stamp is None else round(float(stamp), 4),
+                             "event": event, **fields})
+
+

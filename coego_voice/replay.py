@@ -1,0 +1,233 @@
+"""`coego replay DIR`: run the whole voice loop over a folder of depth PNGs, frame by frame.
+
+The folder holds depth PNGs (`uint16` millimetres) in `depth/` (or at its top level),
+optional colour images with the same stem in `color/` (.png or .jpg), and an intrinsics JSON
+(RealSense/Open3D `cam_params` style, or `{fx, fy, cx, cy, width, height}`). Events go to
+`OUT/events.jsonl` (trigger, hazard geometry, decision, spoken text, timings), speech to
+`OUT/audio/*.wav`.
+
+Example:
+    coego replay ../shared/data/rgbd/realsense_floor --height 0.1 --stills --out /tmp/replay
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from coego_nav.depth import ColorFrame
+from coego_nav.geometry import Intrinsics
+from coego_voice.config import ConfigError, load_config
+
+log = logging.getLogger(__name__)
+
+
+class ReplayError(ValueError):
+    """A replay folder that cannot be read; the message names the path."""
+
+
+@dataclass(frozen=True)
+class ReplayItem:
+    """One image of the folder: raw depth array (validated later, by the loop)."""
+
+    name: str
+    depth: np.ndarray | None
+    color: np.ndarray | None
+    error: str = ""
+
+
+class FolderReplaySource:
+    """Depth (and colour) images from a folder, in name order."""
+
+    def __init__(self, folder: str | Path, intrinsics: str | Path | None = None):
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise ReplayError(f"{self.folder}: not a folder")
+        depth_dir = self.folder / "depth"
+        self.depth_files = sorted((depth_dir if depth_dir.is_dir() else self.folder).glob("*.png"))
+        if not self.depth_files:
+            raise ReplayError(f"{self.folder}: no depth PNGs (looked in depth/ and the folder)")
+        self.color_dir = self.folder / "color"
+        path = Path(intrinsics) if intrinsics else self._find_intrinsics()
+        self.intrinsics = Intrinsics.from_json(path)
+
+    def _find_intrinsics(self) -> Path:
+        for candidate in sorted(self.folder.glob("*.json")):
+            try:
+                data = json.loads(candidate.read_text())
+            except (OSError, json.JSONDecodeError):
+                continue
+            if isinstance(data, dict) and ("intrinsic_matrix" in data or "fx" in data):
+                return candidate
+        raise ReplayError(f"{self.folder}: no intrinsics JSON found; pass --intrinsics")
+
+    def __len__(self) -> int:
+        return len(self.depth_files)
+
+    def __iter__(self) -> Iterator[ReplayItem]:
+        for path in self.depth_files:
+            depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if depth is None:
+                yield ReplayItem(path.stem, None, None, f"{path}: unreadable image")
+                continue
+            color = None
+            for ext in (".png", ".jpg", ".jpeg"):
+                cpath = self.color_dir / f"{path.stem}{ext}"
+                if cpath.is_file():
+                    bgr = cv2.imread(str(cpath), cv2.IMREAD_COLOR)
+                    color = None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+                    break
+            yield ReplayItem(path.stem, depth, color)
+
+
+class SimClock:
+    """Simulated time driven by the replay's frame stamps."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def run_replay(source: FolderReplaySource, loop, clock: SimClock, fps: float = 10.0,
+               stills: bool = False, hold: int | None = None, still_period: float = 10.0):
+    """Feed the folder through `loop`; returns {image name: records}.
+
+    `stills`: the images are separate scenes, not a video: each is held for `hold` frames
+    (default 3 s, time for the cue and the description to be spoken), then the scene ends, and
+    the next starts `still_period` s later, beyond the narration cooldown, so each scene is
+    judged on its own.
+    """
+    hold = hold or (max(loop.config.sentinel.debounce_frames + 1, int(3.0 * fps)) if stills
+                    else 1)
+    if stills:
+        still_period = max(still_period, hold / fps + 1.0)
+    per_image: dict[str, list[dict]] = {}
+    t = 0.0
+    for index, item in enumerate(source):
+        if stills:
+            t = index * still_period
+        records: list[dict] = []
+        for _ in range(hold):
+            clock.now = t
+            if item.color is not None:
+                loop.push_color(ColorFrame(item.color, t))
+            if item.depth is None:
+                records += loop._bad_frame(t, item.error)
+            else:
+                for r in loop.step_array(item.depth, source.intrinsics, t):
+                    r["image"] = item.name
+                    records.append(r)
+            t += 1.0 / fps
+        if stills:
+            records += loop.end_scene(t)
+        per_image[item.name] = records
+    return per_image
+
+
+def build_loop(args, clock, out: Path, notice=print):
+    """The loop as the command line asks for it (shared by replay and demo)."""
+    from coego_voice.audio import make_sink
+    from coego_voice.loop import VoiceLoop
+    from coego_voice.tts import TTSError, make_synthesizer
+    from coego_voice.vlm import make_describer
+
+    overrides: dict = {"mount": {}}
+    if args.height is not None:
+        overrides["mount"]["height"] = args.height
+    if args.pitch is not None:
+        overrides["mount"]["pitch_deg"] = args.pitch
+    if args.prompt:
+        overrides["vlm"] = {"prompt": args.prompt}
+    config = load_config(args.config, overrides)
+    describer = make_describer(args.model or config.vlm.model, args.model_path or config.vlm.path,
+                               config.vlm.max_new_tokens, config.vlm.quantize_int8, notice=notice)
+    try:
+        synth = make_synthesizer(args.tts, config.audio.voice_rate_wpm)
+    except TTSError as exc:
+        notice(f"{exc}; speech will be silent tones written to WAV")
+        synth = make_synthesizer("fake")
+    for old in (out / "audio").glob("*.wav"):  # a previous run's speech would mix in
+        old.unlink()
+    sink = make_sink(args.sink, out / "audio")
+    return VoiceLoop(config, describer, synth, sink, clock=clock, sync_describe=True)
+
+
+def add_loop_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
+    parser.add_argument("--config", type=Path, help="TOML config (defaults are embedded)")
+    parser.add_argument("--height", type=float, help="camera height above the floor, m")
+    parser.add_argument("--pitch", type=float, help="camera pitch, degrees (positive = down)")
+    parser.add_argument("--model", help="model id from models/manifest.toml, or 'geometric'")
+    parser.add_argument("--model-path", help="explicit weights folder for --model")
+    parser.add_argument("--prompt", help="prompt name in prompts/ (default: paper)")
+    parser.add_argument("--tts", choices=["pyttsx3", "fake"], default="pyttsx3",
+                        help="speech synthesizer (fake: tones, no espeak-ng needed)")
+    parser.add_argument("--sink", choices=["wav", "auto", "sounddevice", "null"], default="wav",
+                        help="where speech goes (default: WAV files under OUT/audio)")
+    parser.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
+
+
+def summarize(per_image: dict[str, list[dict]], loop) -> str:
+    lines = []
+    for name, records in per_image.items():
+        triggers = [r for r in records if r["event"] == "trigger"]
+        spoken = [r["text"] for r in records if r["event"] == "speak"]
+        where = (f"{triggers[0]['distance_m']:.2f} m {triggers[0]['side']}"
+                 if triggers else "no trigger")
+        lines.append(f"  {name}: {where:18s} {' | '.join(spoken)}")
+    c = loop.counters
+    lines.append(f"frames {c['frames']}, bad {c['bad_frames']}, spoken {c['spoken']} "
+                 f"({c['words']} words), dropped {c['dropped']}, TTS failures "
+                 f"{c['tts_failures']}, describer failures {c['describer_failures']}, "
+                 f"describer {loop.describer.name}")
+    return "\n".join(lines)
+
+
+def write_events(out: Path, per_image: dict[str, list[dict]]) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "events.jsonl"
+    with path.open("w") as f:
+        for records in per_image.values():
+            for r in records:
+                f.write(json.dumps(r) + "\n")
+    return path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="coego replay", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", type=Path, help="folder of depth PNGs (+ color/, intrinsics)")
+    parser.add_argument("--intrinsics", type=Path, help="intrinsics JSON (default: found in DIR)")
+    parser.add_argument("--fps", type=float, default=10.0, help="frame rate of the recording")
+    parser.add_argument("--stills", action="store_true",
+                        help="images are separate scenes, not a video (held, then released)")
+    parser.add_argument("--hold", type=int, help="frames each still is held (default: 3 s)")
+    add_loop_arguments(parser, "coego_out/replay")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.fps <= 0:
+        parser.error("--fps must be > 0")
+    try:
+        source = FolderReplaySource(args.folder, args.intrinsics)
+        clock = SimClock()
+        loop = build_loop(args, clock, args.out)
+    except (ReplayError, ConfigError, ValueError) as exc:
+        print(f"coego replay: {exc}", file=sys.stderr)
+        return 2
+    try:
+        per_image = run_replay(source, loop, clock, args.fps, args.stills, args.hold)
+    finally:
+        loop.close()
+    path = write_events(args.out, per_image)
+    print(summarize(per_image, loop))
+    print(f"events: {path}   audio: {args.out / 'audio'}")
+    return 0
