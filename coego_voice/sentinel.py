@@ -179,15 +179,18 @@ class Sentinel:
         # label on a dilated mask so 1-px holes (speckle dropouts, stripes) do not split an
         # object, but size each cluster by its own near pixels
         count, labels = cv2.connectedComponents(cv2.dilate(small, _BRIDGE), connectivity=8)
-        keep = small > 0
-        own = labels[keep]
+        points = cv2.findNonZero(small)  # (x, y) rows; far faster than np.nonzero here
+        if points is None:
+            return Reading(frame.stamp, valid_fraction, near_px)
+        points = points.reshape(-1, 2)
+        us, vs = points[:, 0], points[:, 1]
+        own = labels[vs, us]
         sizes = np.bincount(own, minlength=count)
         sizes[0] = 0
         big = sizes >= min_px
         if not big.any():
             return Reading(frame.stamp, valid_fraction, near_px)
         member = big[own]  # near pixels that belong to a big cluster
-        vs, us = np.nonzero(keep)
         vs, us = vs[member] * step, us[member] * step
         depth = roi[vs, us].astype(np.float32) * np.float32(tab.scale)
         ranges = depth * tab.range_per_depth[vs, us]

@@ -1,0 +1,96 @@
+"""The `coego` commands end to end, on the bundled real frames and on broken folders."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from coego_voice import bench, cli, replay
+from test_sentinel import DATA, REAL_TRIGGERS
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "rgbd" / "realsense_floor"
+
+
+@pytest.mark.parametrize("folder", [DATA, SHARED])
+def test_replay_real_frames_triggers_the_expected_frames(folder, tmp_path, capsys):
+    if not folder.is_dir():
+        pytest.skip(f"{folder} not present")
+    rc = replay.main([str(folder), "--height", "0.1", "--stills", "--tts", "fake",
+                      "--model", "geometric", "--out", str(tmp_path)])
+    assert rc == 0
+    records = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    triggered = {r["image"] for r in records if r["event"] == "trigger"}
+    assert triggered == REAL_TRIGGERS
+    spoken = [r for r in records if r["event"] == "speak"]
+    assert {r["image"] for r in spoken} >= REAL_TRIGGERS
+    for r in records:
+        if r["event"] == "trigger":
+            assert {"distance_m", "point_base_m", "bearing_deg", "side", "height_m",
+                    "valid_fraction"} <= r.keys()
+    assert len(list((tmp_path / "audio").glob("*.wav"))) == len(spoken)
+
+
+def test_demo_runs_on_embedded_defaults(tmp_path, capsys):
+    assert cli.main(["demo", "--tts", "fake", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "geometric describer" in out  # no weights here: said in one line
+    assert (tmp_path / "events.jsonl").stat().st_size > 0
+
+
+def test_replay_errors_are_clear(tmp_path, capsys):
+    assert replay.main([str(tmp_path / "nope"), "--tts", "fake"]) == 2
+    assert "not a folder" in capsys.readouterr().err
+    (tmp_path / "depth").mkdir()
+    shutil.copy(DATA / "depth" / "000000.png", tmp_path / "depth")
+    assert replay.main([str(tmp_path), "--tts", "fake"]) == 2
+    assert "intrinsics" in capsys.readouterr().err
+    shutil.copy(DATA / "cam_params_realsense.json", tmp_path)
+    (tmp_path / "depth" / "000001.png").write_bytes(b"not a png")  # a broken frame
+    assert replay.main([str(tmp_path), "--tts", "fake", "--model", "geometric",
+                        "--out", str(tmp_path / "out")]) == 0
+    events = (tmp_path / "out" / "events.jsonl").read_text()
+    assert "bad_frame" in events and "unreadable" in events
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sentinel]\ntrigger_distance = -1\n")
+    assert replay.main([str(tmp_path), "--tts", "fake", "--config", str(bad)]) == 2
+    assert "sentinel.trigger_distance" in capsys.readouterr().err
+
+
+def test_unknown_prompt_is_an_error_at_start(tmp_path, capsys):
+    assert replay.main([str(DATA), "--tts", "fake", "--prompt", "nope",
+                        "--out", str(tmp_path)]) == 2
+    assert "unknown prompt 'nope'" in capsys.readouterr().err
+
+
+def test_help_of_every_command(capsys):
+    assert cli.main(["--help"]) == 0
+    for name in cli.COMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            cli.main([name, "--help"])
+        assert exc.value.code == 0
+    assert cli.main(["nope"]) == 2
+
+
+def test_models_list_shows_absent_weights(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path))
+    assert cli.main(["models", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "smolvlm-256m-onnx" in out and "absent" in out and "looked in" in out
+
+
+def test_bench_json_has_the_figures(capsys):
+    assert bench.main(["--json", "--tts", "fake"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    for name in ("sentinel_ms", "sentinel_vs_roi_copy", "urgent_audio_ms", "fresh_tts_ms"):
+        assert figures[name]["value"] > 0 and figures[name]["unit"]
+        assert "target" in figures[name]
+
+
+def test_core_imports_stay_light():
+    import subprocess
+    import sys
+
+    code = ("import coego_voice, coego_nav, coego_voice.loop, coego_voice.narrator, sys; "
+            "assert 'torch' not in sys.modules and 'transformers' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)

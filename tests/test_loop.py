@@ -1,0 +1,188 @@
+"""The whole loop, with fakes at the edges: bad input never takes it down."""
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coego_nav.depth import ColorFrame
+from coego_nav.raycast import K_D435, render, to_z16
+from coego_voice.audio import NullSink
+from coego_voice.config import load_config
+from coego_voice.loop import VoiceLoop
+from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+from coego_voice.tts import FakeSynthesizer
+from coego_voice.vlm.base import Describer, DescriberError
+
+CONFIG = load_config(None)
+MOUNT = CONFIG.mount.to_mount()
+NEAR = to_z16(render(K_D435, MOUNT, [((0.9, -0.2, 0.0), (1.3, 0.2, 0.8))]))
+URGENT = to_z16(render(K_D435, MOUNT, [((0.45, -0.2, 0.0), (0.8, 0.2, 0.8))]))
+RGB = np.zeros((480, 848, 3), np.uint8)
+
+
+class FakeVLM(Describer):
+    """Answers, raises, or hangs, as told."""
+
+    is_model = True
+    name = "fake-vlm"
+
+    def __init__(self, mode="answer"):
+        self.mode = mode
+        self.release = threading.Event()
+        self.prompts = []
+
+    def describe(self, image, prompt, hazard, deadline):
+        self.prompts.append(prompt)
+        if self.mode == "raise":
+            raise DescriberError("model exploded")
+        if self.mode == "hang":
+            self.release.wait(10)
+        return "A wooden chair, 4 meters on the left."
+
+
+class Clock:
+    t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def run(loop, clock, depth, frames=3, t0=0.0, color=True):
+    out = []
+    for i in range(frames):
+        clock.t = t0 + i * 0.1
+        if color:
+            loop.push_color(ColorFrame(RGB, clock.t))
+        out += loop.step_array(depth, K_D435, clock.t)
+    return out
+
+
+def spoken(records):
+    return [r["text"] for r in records if r["event"] == "speak"]
+
+
+def test_trigger_describe_and_speak_grounded_sentence():
+    clock = Clock()
+    vlm = FakeVLM()
+    loop = VoiceLoop.for_tests(describer=vlm, clock=clock, sync_describe=True)
+    records = run(loop, clock, NEAR)
+    assert [r["event"] for r in records if r["event"] != "frame"][:3] == [
+        "trigger", "describe", "description"]
+    assert spoken(records) == ["Wooden chair, one metre ahead."]
+    assert vlm.prompts[0].startswith("An obstacle is very close.")
+    assert json.dumps(records)  # every record is JSON-able
+
+
+def test_urgent_cue_is_cached_and_interrupts():
+    clock = Clock()
+    sink = NullSink()
+    loop = VoiceLoop.for_tests(clock=clock, sink=sink)
+    records = run(loop, clock, URGENT)
+    (urgent,) = [r for r in records if r["event"] == "speak" and r["priority"] == "urgent"]
+    assert urgent["cached"] and urgent["interrupt"] and sink.stops >= 1
+    assert urgent["text"] == "Stop. Obstacle ahead, low."
+
+
+def test_missing_colour_gives_geometric_sentence():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(describer=FakeVLM(), clock=clock, sync_describe=True)
+    records = run(loop, clock, NEAR, color=False)
+    (desc,) = [r for r in records if r["event"] == "description"]
+    assert desc["source"] == "geometric" and "colour" in desc["reason"]
+    assert spoken(records) == ["Obstacle, one metre ahead."]
+
+
+def test_describer_that_raises_falls_back_and_loop_goes_on():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(describer=FakeVLM("raise"), clock=clock, sync_describe=True)
+    records = run(loop, clock, NEAR)
+    assert spoken(records) == ["Obstacle, one metre ahead."]
+    assert loop.counters["describer_failures"] == 1
+    assert run(loop, clock, NEAR, t0=1.0)  # still running
+
+
+def test_hung_describer_times_out_to_geometry_without_blocking():
+    clock = Clock()
+    vlm = FakeVLM("hang")
+    config = load_config(None, {"vlm": {"timeout_s": 0.5}})
+    loop = VoiceLoop.for_tests(config, describer=vlm, clock=clock)
+    t0 = time.monotonic()
+    records = run(loop, clock, NEAR, frames=10)  # simulated 0.9 s; the model never answers
+    assert time.monotonic() - t0 < 5.0
+    (desc,) = [r for r in records if r["event"] == "description"]
+    assert "overran" in desc["reason"]
+    assert spoken(records) == ["Obstacle, one metre ahead."]
+    vlm.release.set()
+    loop.close()
+
+
+def test_tts_failure_is_logged_and_loop_goes_on():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(synthesizer=FakeSynthesizer(fail=True), clock=clock)
+    records = run(loop, clock, URGENT)
+    failed = [r for r in records if r["event"] == "speak"]
+    assert failed and all(r["error"] for r in failed)
+    assert loop.counters["tts_failures"] > 0
+    assert run(loop, clock, NEAR, t0=5.0)
+
+
+class BrokenSink(NullSink):
+    def play(self, audio, label=""):
+        raise RuntimeError("device vanished")
+
+
+def test_failing_audio_device_falls_back_to_wav_files(tmp_path):
+    clock = Clock()
+    config = load_config(None, {"audio": {"wav_dir": str(tmp_path / "wav")}})
+    loop = VoiceLoop.for_tests(config, sink=BrokenSink(), clock=clock)
+    run(loop, clock, URGENT)
+    assert list((tmp_path / "wav").glob("*.wav"))
+
+
+@pytest.mark.parametrize("bad", [
+    np.zeros((480, 848), np.int32),  # wrong dtype
+    np.zeros((100, 100), np.uint16),  # wrong shape
+    np.zeros((480, 848, 3), np.float32),  # colour passed as depth
+    "not an array",
+])
+def test_malformed_frames_are_counted_and_make_the_loop_blind(bad):
+    clock = Clock()
+    loop = VoiceLoop.for_tests(clock=clock)
+    records = []
+    for i in range(CONFIG.sentinel.blind_frames):
+        records += loop.step_array(bad, K_D435, float(i))
+    assert loop.counters["bad_frames"] == CONFIG.sentinel.blind_frames
+    assert "Camera view blocked. Take care." in spoken(records)
+    assert run(loop, clock, NEAR, t0=10.0)  # a good frame after is processed normally
+
+
+def test_nan_and_all_zero_frames():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(clock=clock)
+    nan = np.full((480, 848), np.nan, np.float32)
+    records = run(loop, clock, nan, frames=4)
+    assert any(r["event"] == "blind" for r in records)
+    records = run(loop, clock, np.zeros((480, 848), np.uint16), frames=4, t0=30.0)
+    assert not any(r["event"] == "trigger" for r in records)
+
+
+def test_colour_of_another_size_than_depth_still_describes():
+    clock = Clock()
+    vlm = FakeVLM()
+    loop = VoiceLoop.for_tests(describer=vlm, clock=clock, sync_describe=True)
+    for i in range(3):
+        clock.t = i * 0.1
+        loop.push_color(ColorFrame(np.zeros((120, 160, 3), np.uint8), clock.t))
+        loop.step_array(NEAR, K_D435, clock.t)
+    assert vlm.prompts
+
+
+def test_arbiter_hook_keeps_speech_coherent():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(clock=clock)
+    records = loop.on_arbiter(ArbiterEvent(0.0, ArbiterEventKind.ESTOP))
+    assert spoken(records) == ["Emergency stop."] and loop.narrator.braking
