@@ -11,14 +11,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 
-from coego_voice.config import ConfigError
-from coego_voice.replay import (
-    FolderReplaySource, ReplayError, SimClock, add_loop_arguments, build_loop, run_replay,
-    summarize, write_events,
-)
+from coego_voice.replay import add_loop_arguments, run_and_report
 
 BUNDLED = Path(__file__).parent / "data" / "realsense_floor"
 
@@ -32,18 +27,4 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     print(f"Co-Ego demo: replaying {BUNDLED.name} (real RealSense frames, camera "
           f"{args.height:.2f} m above the floor)")
-    try:
-        source = FolderReplaySource(BUNDLED)
-        clock = SimClock()
-        loop = build_loop(args, clock, args.out)
-    except (ReplayError, ConfigError, ValueError) as exc:
-        print(f"coego demo: {exc}", file=sys.stderr)
-        return 2
-    try:
-        per_image = run_replay(source, loop, clock, stills=True)
-    finally:
-        loop.close()
-    path = write_events(args.out, per_image)
-    print(summarize(per_image, loop))
-    print(f"events: {path}   audio: {args.out / 'audio'}")
-    return 0
+    return run_and_report("coego demo", args, BUNDLED, stills=True)

@@ -216,15 +216,23 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.fps <= 0:
         parser.error("--fps must be > 0")
+    return run_and_report("coego replay", args, args.folder, args.intrinsics, args.stills,
+                          args.hold)
+
+
+def run_and_report(command: str, args, folder: Path, intrinsics: Path | None = None,
+                   stills: bool = False, hold: int | None = None) -> int:
+    """Build the loop, replay `folder`, write events and audio, print the summary (the shared
+    body of `coego replay` and `coego demo`). Returns the exit status."""
     try:
-        source = FolderReplaySource(args.folder, args.intrinsics)
+        source = FolderReplaySource(folder, intrinsics)
         clock = SimClock()
         loop = build_loop(args, clock, args.out)
     except (ReplayError, ConfigError, ValueError) as exc:
-        print(f"coego replay: {exc}", file=sys.stderr)
+        print(f"{command}: {exc}", file=sys.stderr)
         return 2
     try:
-        per_image = run_replay(source, loop, clock, args.fps, args.stills, args.hold)
+        per_image = run_replay(source, loop, clock, getattr(args, "fps", 10.0), stills, hold)
     finally:
         loop.close()
     path = write_events(args.out, per_image)
