@@ -47,14 +47,19 @@ class Prompt:
         return self.text.format(**{k: values[k] for k in self.variables})
 
 
+def read_toml(path: Path, error: type[Exception]) -> dict:
+    """Parse a TOML file, raising `error` with a message that names the file."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+
+
 def parse_prompt(path: Path) -> Prompt:
     """Load and validate one prompt file."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise PromptError(f"{path}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PromptError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, PromptError)
     text = data.get("text")
     if not isinstance(text, str) or not text.strip():
         raise PromptError(f"{path}: field 'text' must be a non-empty string")

@@ -13,9 +13,10 @@ Example:
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+from coego_voice.prompts import read_toml
 
 BACKENDS = ("onnx", "transformers", "geometric")
 ONNX_PARTS = ("vision_encoder", "embed_tokens", "decoder_model_merged")
@@ -49,12 +50,7 @@ def manifest_path() -> Path:
 def load_manifest(path: Path | None = None) -> list[ModelSpec]:
     """Parse and validate the manifest."""
     path = path or manifest_path()
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ManifestError(f"{path}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ManifestError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, ManifestError)
     entries = data.get("model")
     if not isinstance(entries, list) or not entries:
         raise ManifestError(f"{path}: needs at least one [[model]] table")

@@ -64,3 +64,12 @@ def small_image_budget(processor, longest_edge: int) -> None:
     ip.do_image_splitting = False
     ip.size = {"longest_edge": longest_edge}
     ip.max_image_size = {"longest_edge": longest_edge}
+
+
+def processor_inputs(processor, image: np.ndarray | None, prompt: str, tensors: str):
+    """Chat-templated prompt + image through the HF processor, for either back-end
+    (`tensors` = "pt" or "np"); raises `DescriberError` when there is no usable image."""
+    if image is None:
+        raise DescriberError("no colour image")
+    return processor(text=chat_text(processor, prompt), images=[to_pil(image)],
+                     return_tensors=tensors)

@@ -7,7 +7,9 @@ import logging
 import time
 from pathlib import Path
 
-from coego_voice.vlm.base import Describer, DescriberError, chat_text, small_image_budget, to_pil
+from coego_voice.vlm.base import (
+    Describer, DescriberError, processor_inputs, small_image_budget,
+)
 
 log = logging.getLogger(__name__)
 
@@ -39,11 +41,8 @@ class TransformersDescriber(Describer):
     def describe(self, image, prompt, hazard, deadline) -> str:
         import torch
 
-        if image is None:
-            raise DescriberError("no colour image")
         t0 = time.monotonic()
-        inputs = self.processor(text=chat_text(self.processor, prompt), images=[to_pil(image)],
-                                return_tensors="pt")
+        inputs = processor_inputs(self.processor, image, prompt, "pt")
         t1 = time.monotonic()
         budget = deadline - t1
         if budget <= 0:

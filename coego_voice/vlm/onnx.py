@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from coego_voice.registry import onnx_file
-from coego_voice.vlm.base import Describer, DescriberError, chat_text, small_image_budget, to_pil
+from coego_voice.vlm.base import (
+    Describer, DescriberError, processor_inputs, small_image_budget,
+)
 
 
 class OnnxDescriber(Describer):
@@ -63,11 +65,8 @@ class OnnxDescriber(Describer):
         self.last_stats: dict = {}
 
     def describe(self, image, prompt, hazard, deadline) -> str:
-        if image is None:
-            raise DescriberError("no colour image")
         t0 = time.monotonic()
-        inputs = self.processor(text=chat_text(self.processor, prompt), images=[to_pil(image)],
-                                return_tensors="np")
+        inputs = processor_inputs(self.processor, image, prompt, "np")
         t1 = time.monotonic()
         ids = inputs["input_ids"].astype(np.int64)
         mask = inputs["attention_mask"].astype(np.int64)
