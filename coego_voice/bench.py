@@ -29,16 +29,7 @@ TARGETS = {"sentinel_ms": 0.3, "sentinel_vs_roi_copy": 4.0, "urgent_audio_ms": 3
            "fresh_tts_ms": 100.0}
 
 
-def _median_ms(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
-
-
-def bench_sentinel(repeat: int = 500) -> dict:
+def bench_sentinel(repeat: int = 1000) -> dict:
     from coego_voice.config import SentinelConfig
     from coego_voice.sentinel import Sentinel
 
@@ -51,9 +42,16 @@ def bench_sentinel(repeat: int = 500) -> dict:
     tab = sentinel.tables(near)
     roi_full = near.data[tab.rows.start:tab.rows.stop, tab.cols]
     sentinel.measure(floor)
-    trig = _median_ms(lambda: sentinel.measure(near), repeat)
-    clear = _median_ms(lambda: sentinel.measure(floor), repeat)
-    copy = _median_ms(lambda: roi_full.copy(), repeat)
+    # interleaved, so a busy moment of the machine weighs on the three figures alike
+    trig_s, clear_s, copy_s = [], [], []
+    for _ in range(repeat):
+        for fn, out in ((lambda: sentinel.measure(near), trig_s),
+                        (lambda: sentinel.measure(floor), clear_s),
+                        (roi_full.copy, copy_s)):
+            t0 = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t0)
+    trig, clear, copy = (statistics.median(t) * 1e3 for t in (trig_s, clear_s, copy_s))
     return {"sentinel_ms": trig, "sentinel_clear_ms": clear, "roi_copy_ms": copy,
             "sentinel_vs_roi_copy": trig / copy}
 

@@ -83,7 +83,7 @@ class SentinelConfig:
     release_frames: int = 3
     min_valid_fraction: float = 0.15
     blind_frames: int = 3
-    row_step: int = 2
+    sample_step: int = 4  # ROI grid spacing in pixels
 
     def __post_init__(self) -> None:
         self.roi = tuple(float(v) for v in self.roi)  # type: ignore[assignment]
@@ -109,7 +109,7 @@ class SentinelConfig:
         _require(self.corridor_half_width > 0, "sentinel.corridor_half_width", "must be > 0 m")
         _require(self.min_cluster_px >= 1, "sentinel.min_cluster_px", "must be >= 1")
         _require(0.0 <= self.percentile <= 50.0, "sentinel.percentile", "must be in [0, 50]")
-        for name in ("debounce_frames", "release_frames", "blind_frames", "row_step"):
+        for name in ("debounce_frames", "release_frames", "blind_frames", "sample_step"):
             _require(int(getattr(self, name)) >= 1, f"sentinel.{name}", "must be >= 1")
         _require(0.0 <= self.min_valid_fraction < 1.0, "sentinel.min_valid_fraction",
                  "must be in [0, 1)")

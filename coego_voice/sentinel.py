@@ -4,8 +4,9 @@ debounce, floor rejection and a *blind* state.
 Every geometric test the trigger makes (not floor, below the ceiling, inside the walking
 corridor, nearer than the trigger distance) is, for a fixed camera mount, an upper bound on the
 depth along each pixel's ray. Those bounds are folded once into one per-pixel limit image, so a
-frame costs one `cv2.inRange` over the ROI (rows sampled every `row_step`) plus a count; the
-cluster analysis runs only when enough pixels are near.
+frame costs one `cv2.inRange` over the ROI plus a count; the cluster analysis runs only when
+enough pixels are near. The ROI is sampled on a grid every `sample_step` pixels (4: 0.54 degrees
+on a D435 at 848x480, 1.1 cm at 1.2 m), far finer than the smallest cluster that may trigger.
 
 Example:
     >>> from coego_nav.geometry import Intrinsics, CameraMount
@@ -38,7 +39,7 @@ class Reading:
 
     stamp: float
     valid_fraction: float
-    near_px: int  # sampled pixels inside all bounds
+    near_px: int  # grid samples inside all bounds
     distance: float | None = None  # horizontal range to the nearest robust cluster, m
     point_base: tuple[float, float, float] | None = None
     bearing_deg: float = 0.0
@@ -57,10 +58,11 @@ class _RoiTables:
     lower_scalar: float
     limit_trigger: np.ndarray  # per-pixel inclusive upper bound, frame units
     limit_release: np.ndarray
-    range_per_depth: np.ndarray  # horizontal range per unit of depth, float32
-    rays_base: np.ndarray  # (h, w, 3) base-frame direction per unit optical depth
+    range_per_unit: np.ndarray  # flat: horizontal range (m) per frame unit of depth, float32
+    rays_base: np.ndarray  # flat (h*w, 3): base-frame direction per metre of optical depth
     origin: np.ndarray  # camera position in the base frame
     scale: float  # metres per frame unit
+    width: int  # grid columns, to unflatten indices
 
 
 def _depth_bounds(rays: np.ndarray, origin: np.ndarray, cfg: SentinelConfig,
@@ -94,7 +96,8 @@ def build_tables(intrinsics: Intrinsics, mount: CameraMount, cfg: SentinelConfig
                                                int(round(u1 * intrinsics.width)))
     r0, r1 = int(v0 * intrinsics.height), max(int(v0 * intrinsics.height) + 1,
                                                 int(round(v1 * intrinsics.height)))
-    rows, cols = slice(r0, r1, cfg.row_step), slice(c0, c1)
+    step = cfg.sample_step
+    rows, cols = slice(r0, r1, step), slice(c0, c1, step)
     rays_opt = pixel_rays(intrinsics)[rows, cols]
     t = mount.T_base_optical()
     rays_base = rays_opt @ t[:3, :3].T
@@ -112,12 +115,12 @@ def build_tables(intrinsics: Intrinsics, mount: CameraMount, cfg: SentinelConfig
     limit_trigger = to_units(trig)
     lower_arr = np.full_like(limit_trigger, lower)
     return _RoiTables(rows, cols, lower_arr, lower, limit_trigger, to_units(rel),
-                      np.hypot(rays_base[..., 0], rays_base[..., 1]).astype(np.float32),
-                      rays_base.astype(np.float32), origin, scale)
+                      (np.hypot(rays_base[..., 0], rays_base[..., 1]) * scale)
+                      .astype(np.float32).reshape(-1),
+                      rays_base.reshape(-1, 3), origin, scale, rays_base.shape[1])
 
 
 _BRIDGE = np.ones((3, 3), np.uint8)
-_CLUSTER_STEP = 2
 
 
 class Sentinel:
@@ -132,8 +135,9 @@ class Sentinel:
         self._active = False
         self._blind = False
         self._hits = self._misses = self._blind_count = self._sight_count = 0
-        # minimum cluster size in *sampled* pixels
-        self._min_px = max(1, math.ceil(cfg.min_cluster_px / cfg.row_step))
+        # minimum cluster size in grid samples (each stands for sample_step**2 pixels)
+        self._px_per_sample = cfg.sample_step * cfg.sample_step
+        self._min_px = max(1, math.ceil(cfg.min_cluster_px / self._px_per_sample))
 
     @property
     def active(self) -> bool:
@@ -158,49 +162,50 @@ class Sentinel:
         With `release`, the bound is the release distance (hysteresis while a hazard is on).
         """
         tab = self.tables(frame)
-        roi = frame.data[tab.rows, tab.cols]
+        roi = np.ascontiguousarray(frame.data[tab.rows, tab.cols])  # the sampling grid
         limit = tab.limit_release if release else tab.limit_trigger
         near = cv2.inRange(roi, tab.lower, limit)
         near_px = cv2.countNonZero(near)
-        # valid fraction on every other sampled row: a statistic, it needs no full pass
-        sub = roi[::2]
-        valid = cv2.countNonZero(cv2.inRange(sub, tab.lower_scalar, 1e9))
-        valid_fraction = valid / max(1, sub.size)
+        # valid: the sensor's own mark (0 for z16, NaN for metres) -- a different question from
+        # "nearer than min_range", which `lower` answers
+        valid = cv2.countNonZero(roi) if frame.is_raw else cv2.countNonZero(
+            cv2.inRange(roi, tab.lower_scalar, 1e9))
+        valid_fraction = valid / max(1, roi.size)
         if near_px < self._min_px:
             return Reading(frame.stamp, valid_fraction, near_px)
         return self._nearest_cluster(frame, tab, roi, near, near_px, valid_fraction)
 
     def _nearest_cluster(self, frame, tab, roi, near, near_px, valid_fraction) -> Reading:
-        # Cluster analysis on a 2x2-decimated grid: only reached when enough pixels are near,
-        # and the obstacle's extent, not its pixel detail, is what matters here.
-        step = _CLUSTER_STEP
-        small = np.ascontiguousarray(near[::step, ::step])
-        min_px = max(1, self._min_px // (step * step))
-        # label on a dilated mask so 1-px holes (speckle dropouts, stripes) do not split an
-        # object, but size each cluster by its own near pixels
-        count, labels = cv2.connectedComponents(cv2.dilate(small, _BRIDGE), connectivity=8)
-        points = cv2.findNonZero(small)  # (x, y) rows; far faster than np.nonzero here
-        if points is None:
-            return Reading(frame.stamp, valid_fraction, near_px)
-        points = points.reshape(-1, 2)
-        us, vs = points[:, 0], points[:, 1]
-        own = labels[vs, us]
-        sizes = np.bincount(own, minlength=count)
-        sizes[0] = 0
-        big = sizes >= min_px
+        # Label on a dilated mask so a one-sample hole (speckle dropout, IR stripe) does not
+        # split an object, but size each cluster by its own near samples.
+        count, labels = cv2.connectedComponents(cv2.dilate(near, _BRIDGE), connectivity=8,
+                                                ltype=cv2.CV_16U)
+        # flat indices of the near samples; findNonZero + arithmetic beats np.flatnonzero, and
+        # `take` on flat arrays beats 2-D fancy indexing several times over
+        xy = cv2.findNonZero(near).reshape(-1, 2)
+        flat = xy[:, 1] * tab.width + xy[:, 0]
+        own = labels.reshape(-1).take(flat)
+        if count == 2:  # one cluster, the common case: its size is the near count
+            sizes = np.array([0, len(own)])
+        else:
+            sizes = np.bincount(own, minlength=count)
+            sizes[0] = 0
+        big = sizes >= self._min_px
         if not big.any():
             return Reading(frame.stamp, valid_fraction, near_px)
-        member = big[own]  # near pixels that belong to a big cluster
-        vs, us = vs[member] * step, us[member] * step
-        depth = roi[vs, us].astype(np.float32) * np.float32(tab.scale)
-        ranges = depth * tab.range_per_depth[vs, us]
+        if sizes[big].sum() < len(flat):  # some near samples are speckle: drop them
+            keep = big.take(own)
+            flat, own = flat[keep], own[keep]
+        ranges = roi.reshape(-1).take(flat) * tab.range_per_unit.take(flat)
         k = min(len(ranges) - 1, int(len(ranges) * self.cfg.percentile / 100.0))
-        idx = np.argpartition(ranges, k)[k]
-        v, u = vs[idx], us[idx]
-        point = tab.origin + tab.rays_base[v, u].astype(np.float64) * float(depth[idx])
+        idx = int(np.argpartition(ranges, k)[k])
+        cell = int(flat[idx])
+        v, u = divmod(cell, tab.width)
+        depth = float(roi[v, u]) * tab.scale
+        point = tab.origin + tab.rays_base[cell] * depth
         full_v = tab.rows.start + v * tab.rows.step
-        full_u = tab.cols.start + u
-        cluster_px = int(sizes[own[member][idx]]) * step * step * self.cfg.row_step
+        full_u = tab.cols.start + u * tab.cols.step
+        cluster_px = int(sizes[own[idx]]) * self._px_per_sample
         return Reading(frame.stamp, valid_fraction, near_px, float(ranges[idx]),
                        (float(point[0]), float(point[1]), float(point[2])),
                        math.degrees(math.atan2(point[1], point[0])), float(point[2]),

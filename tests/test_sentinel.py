@@ -57,6 +57,20 @@ def test_speckle_pixels_never_trigger():
     vs, us = rng.integers(0, 480, 400), rng.integers(0, 848, 400)
     depth[vs, us] = 0.5  # 400 isolated near pixels: more than min_cluster_px, no cluster
     assert Sentinel(SentinelConfig(), MOUNT).measure(frame(depth)).distance is None
+    s = Sentinel(SentinelConfig(), MOUNT)  # the same, each speck landing on a grid sample
+    on_grid = render(K_D435, MOUNT)
+    tab = s.tables(frame(on_grid))
+    grid_v = np.arange(480)[tab.rows]
+    grid_u = np.arange(848)[tab.cols]
+    on_grid[rng.choice(grid_v, 400), rng.choice(grid_u, 400)] = 0.5
+    r = s.measure(frame(on_grid))
+    assert r.near_px > 200 and r.distance is None
+
+
+def test_thin_pole_is_not_lost_between_grid_samples():
+    pole = ((1.0, -0.02, 0.0), (1.04, 0.02, 1.5))  # 4 cm wide, 1 m ahead
+    r = Sentinel(SentinelConfig(), MOUNT).measure(frame(render(K_D435, MOUNT, [pole])))
+    assert r.distance == pytest.approx(1.0, abs=0.03) and abs(r.bearing_deg) < 3
 
 
 def test_overhang_above_robot_camera_height_is_reported_with_its_height():
