@@ -12,25 +12,16 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
+# the TOML machinery lives in the lower layer, so both packages raise the same ConfigError
+from coego_nav.config import ConfigError, NavConfig, load_toml_config
+from coego_nav.config import finite as _finite
+from coego_nav.config import require as _require
 
-class ConfigError(ValueError):
-    """A configuration value a user must fix; the message names the file and field."""
-
-
-def _require(ok: bool, where: str, message: str) -> None:
-    if not ok:
-        raise ConfigError(f"{where}: {message}")
-
-
-def _finite(*values: float) -> bool:
-    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+__all__ = ["ConfigError", "NavConfig", "VoiceConfig", "load_config"]
 
 
 @dataclass
@@ -126,7 +117,6 @@ class NarrationSettings:
     color_tolerance_s: float = 0.1
     blind_cooldown_s: float = 15.0
     speak_clear: bool = False
-    user_height: float = 1.75
     verbosity: str = "normal"  # "terse" (urgent only) | "normal"
 
     def __post_init__(self) -> None:
@@ -137,8 +127,6 @@ class NarrationSettings:
                      f"must be >= 0 s, got {value}")
         _require(0.0 < self.closer_factor <= 1.0, "narration.closer_factor", "must be in (0, 1]")
         _require(self.max_words_per_minute > 0, "narration.max_words_per_minute", "must be > 0")
-        _require(1.0 <= self.user_height <= 2.3, "narration.user_height",
-                 f"must be in [1.0, 2.3] m, got {self.user_height}")
         _require(self.verbosity in ("terse", "normal"), "narration.verbosity",
                  f"must be 'terse' or 'normal', got {self.verbosity!r}")
 
@@ -183,44 +171,9 @@ class VoiceConfig:
     narration: NarrationSettings = field(default_factory=NarrationSettings)
     vlm: VLMConfig = field(default_factory=VLMConfig)
     audio: AudioConfig = field(default_factory=AudioConfig)
-
-
-def _build(cls, table: Any, where: str):
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: must be a table")
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - set(names))
-    if unknown:
-        raise ConfigError(f"{where}: unknown field(s) {unknown}; known: {sorted(names)}")
-    kwargs = {}
-    for key, value in table.items():
-        sub = names[key].default_factory if names[key].default_factory is not dataclasses.MISSING \
-            else None
-        if sub is not None and dataclasses.is_dataclass(sub):
-            kwargs[key] = _build(sub, value, f"{where}.{key}" if where else key)
-        else:
-            kwargs[key] = value
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+    nav: NavConfig = field(default_factory=NavConfig)
 
 
 def load_config(path: str | Path | None, overrides: dict | None = None) -> VoiceConfig:
     """Defaults, updated from the TOML file at `path` (if any), then from `overrides`."""
-    table: dict = {}
-    where = "defaults"
-    if path is not None:
-        where = str(path)
-        try:
-            table = tomllib.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read config: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    for section, values in (overrides or {}).items():
-        table.setdefault(section, {}).update(values)
-    try:
-        return _build(VoiceConfig, table, "")
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {str(exc).lstrip(': ')}") from None
+    return load_toml_config(VoiceConfig, path, overrides)

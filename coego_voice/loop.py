@@ -24,6 +24,7 @@ import numpy as np
 
 from coego_nav.depth import ColorFrame, DepthFrame, DepthFrameError
 from coego_nav.geometry import Intrinsics
+from coego_nav.messages import CoverageEvent
 from coego_nav.raycast import K_D435  # noqa: F401 - used by the docstring example
 from coego_voice.audio import Audio, AudioSink, NullSink, WavFileSink, pan
 from coego_voice.config import VoiceConfig
@@ -49,7 +50,8 @@ class VoiceLoop:
         self.config = config
         self.clock = clock
         self.sentinel = Sentinel(config.sentinel, config.mount.to_mount())
-        self.narrator = Narrator(config.narration, config.sentinel, clock=clock)
+        self.narrator = Narrator(config.narration, config.sentinel, clock=clock,
+                                 user_height=config.nav.user.height)
         self.describer = describer
         self.geometric = GeometricDescriber()
         self.synth = synthesizer
@@ -126,11 +128,21 @@ class VoiceLoop:
         return self.records[start:]
 
     def on_arbiter(self, event) -> list[dict]:
-        """The nav module's hook: keep speech coherent with what the robot does."""
+        """The nav module's hook (`ArbiterEvent`, `CoverageEvent`): keep speech coherent with
+        what the robot does."""
         start = len(self.records)
-        self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking)
+        if isinstance(event, CoverageEvent):
+            self._record(event.stamp, "coverage", lost=event.lost,
+                         pitch_deg=round(event.pitch_deg, 1))
+        else:
+            self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking,
+                         reason=event.reason, side=event.side, band=event.band)
         self._act(self.narrator.handle(event), time.perf_counter())
         return self.records[start:]
+
+    def record(self, stamp, event: str, **fields) -> None:
+        """Add a line to the event log (other stages use it for their own decisions)."""
+        self._record(stamp, event, **fields)
 
     def poll(self) -> None:
         """Collect a finished (or overdue) description and let time-based rules run."""
@@ -210,7 +222,7 @@ class VoiceLoop:
             reason = "no colour frame close enough" if color is None else "no model"
             self._fallback(action, reason, record_error=color is None and self.describer.is_model)
             return
-        band = height_band(h.height, self.config.narration.user_height)
+        band = height_band(h.height, self.config.nav.user.height)
         prompt = self.prompt.render(distance=f"{h.distance:.1f} m", side=h.side,
                                     height=height_words(band) or "leg")
         self._record(self.clock(), "describe", hazard_id=h.hazard_id, model=self.describer.name,

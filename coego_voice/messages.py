@@ -12,25 +12,9 @@ from enum import Enum
 
 import numpy as np
 
+from coego_nav.messages import height_band, side_of  # one definition, shared with the nav side
 
-def side_of(bearing_deg: float, ahead_half_angle_deg: float = 10.0) -> str:
-    """'left', 'ahead' or 'right' for a bearing in degrees (positive = left, REP-103)."""
-    if bearing_deg > ahead_half_angle_deg:
-        return "left"
-    if bearing_deg < -ahead_half_angle_deg:
-        return "right"
-    return "ahead"
-
-
-def height_band(height: float, user_height: float) -> str:
-    """'legs', 'torso' or 'head' for a height above ground, scaled to the user's stature
-    (hip at about 0.53 and shoulders at about 0.82 of body height)."""
-    if height < 0.5 * user_height:
-        return "legs"
-    if height < 0.82 * user_height:
-        return "torso"
-    return "head"
-
+__all__ = ["height_band", "side_of"]  # re-exported for the narrator and phrasing
 
 @dataclass(frozen=True)
 class HazardEvent:
@@ -112,6 +96,8 @@ class ArbiterEvent:
     kind: ArbiterEventKind
     braking: bool = False
     reason: str = ""
+    side: str = ""  # of the hazard behind an override, when the phone reported one
+    band: str = ""
 
 
 @dataclass(frozen=True)

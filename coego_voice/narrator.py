@@ -1,7 +1,8 @@
 """The narration policy: what to say, when, and what to keep quiet about.
 
 A small state machine with an injected clock; it speaks nothing itself. `handle(event)` takes
-sentinel events, describer results and arbiter events and returns actions: `Speak` (with
+sentinel events, describer results, arbiter events and the phone's coverage events and
+returns actions: `Speak` (with
 barge-in for urgent cues), `RequestDescription` (at most one in flight) and `Drop` (a decision
 not to speak, kept for the log). `tick()` releases a description held back by an urgent cue.
 
@@ -19,14 +20,18 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from coego_nav.messages import CoverageEvent
 from coego_voice.config import NarrationSettings, SentinelConfig
 from coego_voice.messages import (
     ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent, Priority,
     SightRestoredEvent, Utterance, height_band,
 )
-from coego_voice.phrasing import STATUS_PHRASES, obstacle_label, sentence, urgent_text
+from coego_voice.phrasing import (
+    STATUS_PHRASES, obstacle_label, override_text, sentence, urgent_text,
+)
 
 SPEECH_WPS = 2.9  # espeak-ng at 175 words per minute, used to estimate when speech ends
+MERGE_WINDOW_S = 2.0  # the sentinel's cue and the arbiter's announcement of one hazard
 
 
 @dataclass(frozen=True)
@@ -61,13 +66,20 @@ class Narrator:
     """Narration policy. Not thread-safe: one loop owns it."""
 
     def __init__(self, settings: NarrationSettings, sentinel: SentinelConfig,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, user_height: float = 1.75):
         self.settings = settings
+        self.user_height = user_height  # bands are scaled to the person (config: nav.user)
         self.urgent_distance = sentinel.urgent_distance
         self.clock = clock
         self.hazard: HazardEvent | None = None  # latest geometry of the current hazard
-        self.braking = False
+        self.braking = False  # the robot holds an active zero
+        self.override_active = False  # any override or stop (brake, evade, stale, e-stop)
         self.blind = False
+        self.coverage_lost = False
+        self._stale_said = False
+        self._last_urgent: tuple[float, str] | None = None  # (time, side) of the urgent cue
+        self._last_override: tuple[float, str] | None = None
+        self._last_coverage_cue = -float("inf")
         self._urgent_for: set[int] = set()
         self._in_flight: tuple[int, float] | None = None  # (hazard_id, deadline)
         self._described: dict[int, float] = {}  # hazard_id -> distance when described
@@ -95,6 +107,8 @@ class Narrator:
             return self._on_arbiter(event)
         if isinstance(event, BlindEvent):
             return self._on_blind(event)
+        if isinstance(event, CoverageEvent):
+            return self._on_coverage(event)
         if isinstance(event, SightRestoredEvent):
             self.blind = False
             return []
@@ -128,7 +142,7 @@ class Narrator:
 
     # -- rules --------------------------------------------------------------------------------
     def _band(self, hazard: HazardEvent) -> str:
-        return height_band(hazard.height, self.settings.user_height)
+        return height_band(hazard.height, self.user_height)
 
     def _on_hazard(self, hazard: HazardEvent) -> list[Action]:
         self.hazard = hazard
@@ -138,9 +152,15 @@ class Narrator:
         if hazard.distance < self.urgent_distance and hazard.hazard_id not in self._urgent_for:
             self._urgent_for.add(hazard.hazard_id)
             key = f"urgent:{hazard.side}:{band}"
-            out.append(self._speak(Utterance(now, urgent_text(hazard.side, band), Priority.URGENT,
-                                             hazard.hazard_id, key, hazard.bearing_deg,
-                                             reason="urgent distance"), interrupt=True))
+            text = urgent_text(hazard.side, band)
+            if self._recent(self._last_override, hazard.side, now):
+                out.append(Drop("merged with the arbiter's announcement for the same hazard",
+                                text, hazard.hazard_id))
+            else:
+                self._last_urgent = (now, hazard.side)
+                out.append(self._speak(Utterance(now, text, Priority.URGENT, hazard.hazard_id,
+                                                 key, hazard.bearing_deg,
+                                                 reason="urgent distance"), interrupt=True))
         if self.settings.verbosity == "terse":
             return out
         described_at = self._described.get(hazard.hazard_id)
@@ -168,12 +188,12 @@ class Narrator:
         if self._pending and self._pending[0].hazard_id == event.hazard_id:
             out.append(Drop("hazard gone", self._pending[0].text, event.hazard_id))
             self._pending = None
-        if self.settings.speak_clear and not self.braking and not self.blind:
+        if self.settings.speak_clear and not self.override_active and not self.blind:
             now = self.clock()
             out.append(self._speak(Utterance(now, STATUS_PHRASES["status:clear"], Priority.STATUS,
                                              cache_key="status:clear"), interrupt=False))
         elif self.settings.speak_clear:
-            out.append(Drop("no 'clear' while the robot brakes or the camera is blind"))
+            out.append(Drop("no 'clear' while an override or stop is active, or when blind"))
         return out
 
     def _on_description(self, d: Description) -> list[Action]:
@@ -211,23 +231,59 @@ class Narrator:
         now = self.clock()
         kind = e.kind
         if kind in (ArbiterEventKind.OVERRIDE_ENDED, ArbiterEventKind.ESTOP_RELEASED):
-            was_braking, self.braking = self.braking, False
-            if was_braking:
+            was_active = self.override_active
+            self.override_active = self.braking = False
+            self._stale_said = False
+            if was_active:
                 return [self._speak(Utterance(now, STATUS_PHRASES["status:resume"],
                                               Priority.STATUS, cache_key="status:resume",
                                               reason=kind.value), interrupt=False)]
             return []
-        if kind == ArbiterEventKind.OVERRIDE_STARTED:
-            self.braking = e.braking
-            key = "status:brake" if e.braking else "status:evade"
-        elif kind == ArbiterEventKind.STALE_STOP:
-            self.braking, key = True, "status:stale"
-        else:
-            self.braking, key = True, "status:estop"
+        self.override_active = True
         if self._pending:  # the robot's state changed: a held-back description is moot
             self._pending = None
-        return [self._speak(Utterance(now, STATUS_PHRASES[key], Priority.URGENT, cache_key=key,
+        if kind == ArbiterEventKind.OVERRIDE_STARTED:
+            self.braking = e.braking
+            if e.side and e.band:
+                key = f"{'brake' if e.braking else 'evade'}:{e.side}:{e.band}"
+                text = override_text(e.braking, e.side, e.band)
+                merged = self._recent(self._last_urgent, e.side, now)
+                self._last_override = (now, e.side)
+                if merged:  # the sentinel already warned of this hazard: one message, not two
+                    return [Drop("merged with the sentinel's warning for the same hazard", text)]
+            else:
+                key = "status:brake" if e.braking else "status:evade"
+                text = STATUS_PHRASES[key]
+        elif kind == ArbiterEventKind.STALE_STOP:
+            self.braking, key = True, "status:stale"
+            text = STATUS_PHRASES[key]
+            if self._stale_said:
+                return [Drop("stale stop already announced", text)]
+            self._stale_said = True
+        else:
+            self.braking, key = True, "status:estop"
+            text = STATUS_PHRASES[key]
+        return [self._speak(Utterance(now, text, Priority.URGENT, cache_key=key,
                                       reason=e.reason or kind.value), interrupt=True)]
+
+    def _on_coverage(self, e: CoverageEvent) -> list[Action]:
+        if not e.lost:
+            self.coverage_lost = False
+            return []
+        if self.coverage_lost:
+            return []
+        self.coverage_lost = True
+        now = self.clock()
+        if now - self._last_coverage_cue < self.settings.blind_cooldown_s:
+            return [Drop("coverage cue in cooldown")]
+        self._last_coverage_cue = now
+        return [self._speak(Utterance(now, STATUS_PHRASES["status:coverage"], Priority.STATUS,
+                                      cache_key="status:coverage",
+                                      reason=f"phone pitch {e.pitch_deg:.0f} degrees"),
+                            interrupt=False)]
+
+    def _recent(self, last: tuple[float, str] | None, side: str, now: float) -> bool:
+        return last is not None and last[1] == side and now - last[0] <= MERGE_WINDOW_S
 
     def _on_blind(self, e: BlindEvent) -> list[Action]:
         self.blind = True

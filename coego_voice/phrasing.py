@@ -95,10 +95,24 @@ def urgent_text(side: str, band: str) -> str:
     return f"Stop. Obstacle {where}, {height}."
 
 
+_BAND_WORDS = {"legs": "leg height", "torso": "waist height", "head": "head height"}
+
+
+def override_text(braking: bool, side: str, band: str) -> str:
+    """What the robot does and why: 'Stopping: obstacle at head height, ahead.'"""
+    where = "ahead" if side == "ahead" else f"on your {side}"
+    action = "Stopping" if braking else "Stepping around"
+    return f"{action}: obstacle at {_BAND_WORDS[band]}, {where}."
+
+
 def urgent_cache_keys() -> dict[str, str]:
     """Every urgent cue synthesized at start-up, by cache key."""
-    keys = {f"urgent:{side}:{band}": urgent_text(side, band)
-            for side in ("left", "ahead", "right") for band in ("legs", "torso", "head")}
+    keys = {}
+    for side in ("left", "ahead", "right"):
+        for band in ("legs", "torso", "head"):
+            keys[f"urgent:{side}:{band}"] = urgent_text(side, band)
+            keys[f"brake:{side}:{band}"] = override_text(True, side, band)
+            keys[f"evade:{side}:{band}"] = override_text(False, side, band)
     keys.update(STATUS_PHRASES)
     return keys
 
@@ -107,8 +121,9 @@ STATUS_PHRASES = {
     "status:brake": "Stop. Obstacle at body height.",
     "status:evade": "Careful, stepping around an obstacle.",
     "status:resume": "Going on.",
-    "status:stale": "Robot stopped: lost sensor data.",
+    "status:stale": "Camera lost, stopping.",
     "status:estop": "Emergency stop.",
     "status:blind": "Camera view blocked. Take care.",
     "status:clear": "Path clear.",
+    "status:coverage": "Phone pointing down: I may miss obstacles at head height.",
 }

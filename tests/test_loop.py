@@ -3,7 +3,6 @@
 import json
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest

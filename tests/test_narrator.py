@@ -154,7 +154,7 @@ def test_braking_robot_never_says_clear():
 
 @pytest.mark.parametrize("kind, text", [
     (ArbiterEventKind.ESTOP, "Emergency stop."),
-    (ArbiterEventKind.STALE_STOP, "Robot stopped: lost sensor data."),
+    (ArbiterEventKind.STALE_STOP, "Camera lost, stopping."),
 ])
 def test_arbiter_stops_are_announced_urgently(kind, text):
     n, _ = make()

@@ -1,0 +1,198 @@
+"""Artificial potential field on the local costmap, with an escape from its local minima.
+
+- Attraction to a goal in F_R: quadratic within `quadratic_radius`, conical beyond, bounded.
+- Repulsion (Khatib): `eta (1/rho - 1/rho0) / rho^2` away from the nearest obstacle cell in each
+  of `sectors` angular sectors around the robot, rho being the clearance from the robot's body.
+  One term per sector, not per cell, so a long wall pushes no harder than a post, and the two
+  walls of a corridor balance instead of flipping the force from side to side.
+- Local minima are APF's known failure: an obstacle dead ahead on the goal line (the forces
+  cancel), a U-shaped trap, a narrow passage where the robot stalls or oscillates. They are
+  detected (net force small against the attraction, or too little progress over a window) and
+  escaped by a short-horizon search (`coego_nav.search`): the attraction then pulls toward a
+  subgoal `escape_lookahead` metres along the shortest clear path, until the goal is in clear
+  line of sight and nearer than where the robot got stuck.
+
+Example:
+    >>> from coego_nav.config import ApfConfig, CostmapConfig
+    >>> from coego_nav.costmap import Costmap
+    >>> grid = Costmap(CostmapConfig()); grid.update(np.zeros((0, 3)))
+    >>> plan = ApfPlanner(ApfConfig(), 0.25).plan(grid, (2.0, 0.0), now=0.0)
+    >>> plan.mode, round(plan.force[0], 2), plan.force[1]
+    ('apf', 1.2, 0.0)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from coego_nav.config import ApfConfig
+from coego_nav.costmap import Costmap
+from coego_nav.search import path_toward, segment_clear
+
+
+UNREACHABLE_WITHIN = 0.15  # m: the best reachable cell is this near, yet the goal is not
+
+
+@dataclass(frozen=True)
+class ApfPlan:
+    """One planning step. `mode`: apf | escape | arrived | unreachable | invalid_goal."""
+
+    force: tuple[float, float]
+    attraction: tuple[float, float]
+    repulsion: tuple[float, float]
+    mode: str
+    goal_distance: float
+    subgoal: tuple[float, float] | None = None
+    detail: str = ""
+
+
+def attraction(goal: np.ndarray, cfg: ApfConfig) -> np.ndarray:
+    """Force toward `goal` (robot at the origin): quadratic near, conical far, bounded."""
+    d = float(np.hypot(goal[0], goal[1]))
+    if d < 1e-9:
+        return np.zeros(2)
+    if d <= cfg.quadratic_radius:
+        f = cfg.k_attract * goal
+    else:
+        f = cfg.k_attract * cfg.quadratic_radius * goal / d
+    n = float(np.hypot(f[0], f[1]))
+    return f * (cfg.max_attraction / n) if n > cfg.max_attraction else f
+
+
+def repulsion(obstacles_xy: np.ndarray, cfg: ApfConfig, inscribed_radius: float,
+              rho0: float | None = None) -> np.ndarray:
+    """Khatib repulsion from the nearest obstacle point in each angular sector."""
+    rho0 = cfg.rho0 if rho0 is None else rho0
+    if len(obstacles_xy) == 0:
+        return np.zeros(2)
+    d = np.hypot(obstacles_xy[:, 0], obstacles_xy[:, 1])
+    near = d < inscribed_radius + rho0
+    if not near.any():
+        return np.zeros(2)
+    pts, d = obstacles_xy[near], d[near]
+    sector = ((np.arctan2(pts[:, 1], pts[:, 0]) + np.pi) / (2 * np.pi) * cfg.sectors).astype(int)
+    sector = np.minimum(sector, cfg.sectors - 1)
+    order = np.lexsort((d, sector))
+    _, first = np.unique(sector[order], return_index=True)
+    pick = order[first]  # nearest point of each occupied sector
+    p, dist = pts[pick], np.maximum(d[pick], 1e-6)
+    rho = np.maximum(dist - inscribed_radius, 0.02)
+    magnitude = cfg.eta * (1.0 / rho - 1.0 / rho0) / rho ** 2
+    f = -(p / dist[:, None] * magnitude[:, None]).sum(axis=0)
+    n = float(np.hypot(f[0], f[1]))
+    return f * (cfg.max_repulsion / n) if n > cfg.max_repulsion else f
+
+
+class ApfPlanner:
+    """APF with stuck detection and a search-based escape. State: the progress window and the
+    escape episode; `reset()` forgets both (new goal, new scene)."""
+
+    def __init__(self, cfg: ApfConfig, inscribed_radius: float):
+        self.cfg = cfg
+        self.inscribed_radius = inscribed_radius
+        self._progress: deque[tuple[float, float]] = deque()
+        self._escape: tuple[float, float] | None = None  # (since, goal distance when stuck)
+        self._side = 0  # +1: the escape goes round the left of the goal line, -1: the right
+        self.escapes = 0
+
+    def reset(self) -> None:
+        self._progress.clear()
+        self._escape = None
+        self._side = 0
+
+    @property
+    def escaping(self) -> bool:
+        return self._escape is not None
+
+    def plan(self, grid: Costmap, goal_xy, now: float) -> ApfPlan:
+        """Force for the robot at the origin of `grid`, toward `goal_xy` (F_R)."""
+        cfg = self.cfg
+        goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)[:2]
+        if goal.shape != (2,) or not np.isfinite(goal).all():
+            self.reset()
+            return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "invalid_goal", math.nan,
+                           detail=f"goal must be two finite numbers, got {goal_xy!r}")
+        dist = float(np.hypot(goal[0], goal[1]))
+        if dist <= cfg.goal_tolerance:
+            self.reset()
+            return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "arrived", dist)
+        obstacles = grid.obstacle_points()
+        f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
+        f_att = attraction(goal, cfg)
+        total = f_att + f_rep
+        if self._escape is None and self._stuck(total, f_att, dist, now):
+            self._escape = (now, dist)
+            self.escapes += 1
+        if self._escape is not None:
+            return self._escape_plan(grid, goal, dist, now)
+        return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
+                       tuple(map(float, f_rep)), "apf", dist)
+
+    def _stuck(self, total, f_att, dist: float, now: float) -> bool:
+        cfg = self.cfg
+        if np.hypot(*total) < cfg.stuck_force_ratio * np.hypot(*f_att):
+            return True  # forces cancel: a local minimum (or about to be)
+        # attraction and repulsion nearly opposed, little sideways push left: the symmetric
+        # standstill in the making
+        along = float(np.dot(total, f_att)) / max(1e-9, float(np.hypot(*f_att)))
+        if along < 0.0:
+            return True
+        self._progress.append((now, dist))
+        while self._progress and now - self._progress[0][0] > cfg.stuck_window_s:
+            self._progress.popleft()
+        t0, d0 = self._progress[0]
+        return now - t0 >= 0.95 * cfg.stuck_window_s and d0 - dist < cfg.stuck_progress
+
+    def _goal_cell(self, grid: Costmap, goal: np.ndarray) -> tuple[float, float]:
+        res = grid.cfg.resolution
+        return ((goal[0] - grid.x0) / res - 0.5, (goal[1] - grid.y0) / res - 0.5)
+
+    def _escape_plan(self, grid: Costmap, goal: np.ndarray, dist: float, now: float) -> ApfPlan:
+        cfg = self.cfg
+        since, stuck_dist = self._escape
+        start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
+        goal_ij = self._goal_cell(grid, goal)
+        in_sight = segment_clear(grid.cost, start, goal_ij)
+        if (in_sight and dist < stuck_dist - 0.05) or now - since > cfg.escape_timeout_s:
+            self._escape = None  # free again (or give the field another chance)
+            self._side = 0
+            self._progress.clear()
+            f_att = attraction(goal, cfg)
+            f_rep = repulsion(grid.obstacle_points(), cfg, self.inscribed_radius)
+            total = f_att + f_rep
+            return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
+                           tuple(map(float, f_rep)), "apf", dist, detail="escape ended")
+        extra = None
+        if self._side:  # stay on the side chosen first, or a symmetric trap makes it dither
+            across = goal[0] * grid.cell_y - goal[1] * grid.cell_x
+            extra = np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
+        path = path_toward(grid.cost, start, goal_ij, extra=extra)
+        res = grid.cfg.resolution
+        end = np.subtract(path[-1], start)
+        if float(np.hypot(*end)) * res <= UNREACHABLE_WITHIN:  # as near as the map allows
+            return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "unreachable", dist,
+                           detail="no clear path brings the goal nearer inside the local map")
+        steps = max(1, int(round(cfg.escape_lookahead / res)))
+        i, j = path[min(steps, len(path) - 1)]
+        sub = np.array([grid.x0 + (i + 0.5) * res, grid.y0 + (j + 0.5) * res])
+        if not self._side:
+            self._side = 1 if goal[0] * sub[1] - goal[1] * sub[0] >= 0 else -1
+        f_att = attraction(sub, cfg)  # fades as the subgoal nears: no overshoot at a path end
+        # The path keeps the robot's body clear. Of the repulsion, keep only the part across
+        # the path (it centres the robot in a passage without pushing it back out), unless the
+        # robot is already nearly touching something.
+        obstacles = grid.obstacle_points()
+        f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
+        nearest = float(np.hypot(obstacles[:, 0], obstacles[:, 1]).min()) if len(obstacles) \
+            else math.inf
+        if nearest > self.inscribed_radius + 0.05 and np.hypot(*f_att) > 1e-9:
+            along = f_att / float(np.hypot(*f_att))
+            f_rep = f_rep - float(np.dot(f_rep, along)) * along
+        total = f_att + f_rep
+        return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
+                       tuple(map(float, f_rep)), "escape", dist, (float(sub[0]), float(sub[1])),
+                       detail=f"following a searched path ({len(path)} cells)")

@@ -1,0 +1,341 @@
+"""Typed configuration for navigation (costmap, APF, admittance, phone branch, arbiter), and
+the small TOML-to-dataclass machinery that the voice configuration shares.
+
+Every field is validated in `__post_init__`, with a message that names the field and the range
+it accepts, so a typo in a TOML file is an error a user can act on, not a silent default.
+
+Example:
+    >>> cfg = load_nav_config(None, {"costmap": {"resolution": 0.1}})
+    >>> cfg.costmap.cells
+    (40, 40)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value a user must fix; the message names the file and field."""
+
+
+def require(ok: bool, where: str, message: str) -> None:
+    """Raise `ConfigError("<where>: <message>")` unless `ok`."""
+    if not ok:
+        raise ConfigError(f"{where}: {message}")
+
+
+def finite(*values: float) -> bool:
+    """True when every value is a finite int or float (bools and strings are not numbers)."""
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+               for v in values)
+
+
+def positive(cls_name: str, obj, *names: str) -> None:
+    """Require each named field of `obj` to be a finite number > 0."""
+    for name in names:
+        value = getattr(obj, name)
+        require(finite(value) and value > 0, f"{cls_name}.{name}", f"must be > 0, got {value!r}")
+
+
+def build(cls, table: Any, where: str):
+    """Build dataclass `cls` from a TOML table, recursing into nested dataclass fields and
+    rejecting unknown keys (a typo must not silently fall back to a default)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: must be a table")
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {unknown}; known: {sorted(names)}")
+    kwargs = {}
+    for key, value in table.items():
+        factory = names[key].default_factory
+        if factory is not dataclasses.MISSING and dataclasses.is_dataclass(factory):
+            kwargs[key] = build(factory, value, f"{where}.{key}" if where else key)
+        else:
+            kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def load_toml_config(cls, path: str | Path | None, overrides: dict | None = None):
+    """Defaults of `cls`, updated from the TOML file at `path` (if any), then `overrides`
+    (a {section: {field: value}} dict, e.g. from command-line options)."""
+    table: dict = {}
+    where = "defaults"
+    if path is not None:
+        where = str(path)
+        try:
+            table = tomllib.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read config: {exc}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    for section, values in (overrides or {}).items():
+        table.setdefault(section, {}).update(values)
+    try:
+        return build(cls, table, "")
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {str(exc).lstrip(': ')}") from None
+
+
+@dataclass
+class CostmapConfig:
+    """The robot's rolling local grid in F_R and its Nav2-style inflation.
+
+    The grid spans `size_x` x `size_y` metres with `forward_bias` of it ahead of the robot, so
+    a 4 m grid sees 3 m ahead and 1 m behind. Points between `ground_tolerance` and
+    `clearance_height` count: lower is floor, higher the robot passes under (the phone's job).
+    """
+
+    size_x: float = 4.0
+    size_y: float = 4.0
+    resolution: float = 0.05
+    forward_bias: float = 0.75  # fraction of size_x ahead of the robot
+    ground_tolerance: float = 0.05
+    clearance_height: float = 0.55  # Go2 standing height (~0.4 m) plus a margin
+    max_range: float = 4.0
+    decimation: int = 4
+    min_points_per_cell: int = 1
+    inscribed_radius: float = 0.25
+    inflation_radius: float = 0.70
+    cost_scaling_factor: float = 3.0
+    persistence_s: float = 3.0  # how long cells outside the camera's view are remembered
+    human_half_width: float = 0.30  # inflation of the phone's human-height hazards
+
+    def __post_init__(self) -> None:
+        positive("costmap", self, "size_x", "size_y", "resolution", "max_range",
+                 "inscribed_radius", "inflation_radius", "cost_scaling_factor", "clearance_height")
+        require(0.0 <= self.forward_bias <= 1.0, "costmap.forward_bias", "must be in [0, 1]")
+        require(self.size_x / self.resolution <= 1000 and self.size_y / self.resolution <= 1000,
+                "costmap.resolution", "gives more than 1000 cells a side; use coarser cells")
+        require(finite(self.ground_tolerance)
+                and 0 <= self.ground_tolerance < self.clearance_height,
+                "costmap.ground_tolerance", "must be in [0, clearance_height)")
+        require(self.inflation_radius >= self.inscribed_radius, "costmap.inflation_radius",
+                f"must be >= inscribed_radius ({self.inscribed_radius}), "
+                f"got {self.inflation_radius}")
+        require(isinstance(self.decimation, int) and 1 <= self.decimation <= 16,
+                "costmap.decimation", "must be an integer in [1, 16]")
+        require(isinstance(self.min_points_per_cell, int) and self.min_points_per_cell >= 1,
+                "costmap.min_points_per_cell", "must be an integer >= 1")
+        require(finite(self.persistence_s) and self.persistence_s >= 0, "costmap.persistence_s",
+                "must be >= 0 s")
+        require(finite(self.human_half_width) and self.human_half_width >= 0,
+                "costmap.human_half_width", "must be >= 0 m")
+
+    @property
+    def cells(self) -> tuple[int, int]:
+        """(nx, ny): cells along x (forward) and y (left)."""
+        return (round(self.size_x / self.resolution), round(self.size_y / self.resolution))
+
+
+@dataclass
+class ApfConfig:
+    """Attractive and repulsive potentials, and the escape from local minima.
+
+    Attraction is quadratic within `quadratic_radius` of the goal and conical beyond, bounded
+    by `max_attraction`; repulsion is Khatib's `eta (1/rho - 1/rho0) / rho^2`, rho being the
+    clearance from the robot's body (distance minus the inscribed radius).
+    """
+
+    k_attract: float = 1.2
+    quadratic_radius: float = 1.0
+    max_attraction: float = 1.6
+    eta: float = 0.04
+    rho0: float = 0.6
+    max_repulsion: float = 4.0
+    sectors: int = 16
+    goal_tolerance: float = 0.25
+    stuck_force_ratio: float = 0.25  # |F| below this x |F_att|: a local minimum
+    stuck_window_s: float = 2.0
+    stuck_progress: float = 0.15  # m of progress toward the goal expected per window
+    escape_lookahead: float = 1.0  # m along the searched path to the escape subgoal
+    escape_timeout_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        positive("apf", self, "k_attract", "quadratic_radius", "max_attraction", "eta", "rho0",
+                 "max_repulsion", "goal_tolerance", "stuck_window_s", "escape_lookahead",
+                 "escape_timeout_s")
+        require(isinstance(self.sectors, int) and 4 <= self.sectors <= 72, "apf.sectors",
+                "must be an integer in [4, 72]")
+        require(finite(self.stuck_force_ratio) and 0 <= self.stuck_force_ratio < 1,
+                "apf.stuck_force_ratio", "must be in [0, 1)")
+        require(finite(self.stuck_progress) and self.stuck_progress >= 0, "apf.stuck_progress",
+                "must be >= 0 m")
+
+
+@dataclass
+class MotionLimits:
+    """Velocity and acceleration limits for a planar (vx, vy, wz) command."""
+
+    vx_max: float = 0.8  # a guide dog's brisk walk
+    vx_min: float = 0.0  # a guide dog does not back into its user
+    vy_max: float = 0.2
+    wz_max: float = 1.2
+    ax_max: float = 0.6
+    ay_max: float = 0.6
+    aw_max: float = 2.5
+
+    def __post_init__(self) -> None:
+        positive("limits", self, "vx_max", "vy_max", "wz_max", "ax_max", "ay_max", "aw_max")
+        require(finite(self.vx_min) and -self.vx_max <= self.vx_min <= 0, "limits.vx_min",
+                "must be in [-vx_max, 0]")
+
+
+@dataclass
+class AdmittanceConfig:
+    """`M dv/dt + D v = F` and the heading control that turns v into (vx, vy, wz)."""
+
+    mass: float = 1.0
+    damping: float = 2.0
+    heading_gain: float = 1.8
+    lateral_gain: float = 0.5  # share of the sideways wish sent as vy (the rest: turning)
+    limits: MotionLimits = field(default_factory=MotionLimits)
+
+    def __post_init__(self) -> None:
+        positive("admittance", self, "mass", "damping", "heading_gain")
+        require(finite(self.lateral_gain) and 0 <= self.lateral_gain <= 1,
+                "admittance.lateral_gain", "must be in [0, 1]")
+
+
+@dataclass
+class UserConfig:
+    """The person: body corridor dimensions and where the phone sits on them."""
+
+    height: float = 1.75
+    shoulder_width: float = 0.46
+    margin: float = 0.10
+    chest_height: float = 1.30
+    knee_ratio: float = 0.28  # knee height as a fraction of body height
+    head_margin: float = 0.10  # above the head still counts
+    offset_x: float = -0.35  # where the user walks in F_R (behind and right of the robot)
+    offset_y: float = -0.45
+
+    def __post_init__(self) -> None:
+        require(finite(self.height) and 1.0 <= self.height <= 2.3, "user.height",
+                f"must be in [1.0, 2.3] m, got {self.height}")
+        require(finite(self.chest_height) and 0.5 <= self.chest_height < self.height,
+                "user.chest_height", f"must be in [0.5, height={self.height}) m")
+        positive("user", self, "shoulder_width")
+        require(finite(self.margin, self.head_margin, self.offset_x, self.offset_y),
+                "user", "margin, head_margin and offsets must be finite")
+        require(0.1 <= self.knee_ratio <= 0.4, "user.knee_ratio", "must be in [0.1, 0.4]")
+
+    @property
+    def half_width(self) -> float:
+        return self.shoulder_width / 2 + self.margin
+
+
+@dataclass
+class ReactiveConfig:
+    """The phone branch: body-corridor check and Nav2 collision-monitor-like zones."""
+
+    decimation: int = 2
+    min_range: float = 0.20
+    max_range: float = 4.0
+    min_cluster_px: int = 30  # in decimated pixels
+    percentile: float = 5.0
+    stop_distance: float = 0.8
+    warning_distance: float = 1.6
+    evade_speed: float = 0.3
+    evade_turn_rate: float = 0.5
+    evade_lateral_speed: float = 0.1
+    side_window: float = 1.2  # half-width (m) of the strip compared to pick the freer side
+    coverage_speed_cap: float = 0.5  # speed factor while the phone cannot see head height
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.decimation, int) and 1 <= self.decimation <= 8,
+                "reactive.decimation", "must be an integer in [1, 8]")
+        require(finite(self.min_range, self.max_range) and 0 <= self.min_range < self.max_range,
+                "reactive.min_range", "must satisfy 0 <= min_range < max_range")
+        require(isinstance(self.min_cluster_px, int) and self.min_cluster_px >= 1,
+                "reactive.min_cluster_px", "must be an integer >= 1")
+        require(finite(self.percentile) and 0 <= self.percentile <= 50, "reactive.percentile",
+                "must be in [0, 50]")
+        positive("reactive", self, "stop_distance", "evade_speed", "evade_turn_rate",
+                 "side_window")
+        require(finite(self.warning_distance) and self.warning_distance > self.stop_distance,
+                "reactive.warning_distance",
+                f"must be > stop_distance ({self.stop_distance}), got {self.warning_distance}")
+        require(finite(self.evade_lateral_speed) and self.evade_lateral_speed >= 0,
+                "reactive.evade_lateral_speed", "must be >= 0")
+        require(finite(self.coverage_speed_cap) and 0 <= self.coverage_speed_cap <= 1,
+                "reactive.coverage_speed_cap", "must be in [0, 1]")
+
+
+@dataclass
+class InputConfig:
+    """One arbiter input: higher `priority` wins; silent for `timeout_s` -> masked."""
+
+    priority: int
+    timeout_s: float
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.priority, int) and 0 <= self.priority < 255, "arbiter input",
+                f"priority must be an integer in [0, 255), got {self.priority!r}")
+        require(finite(self.timeout_s) and self.timeout_s > 0, "arbiter input",
+                f"timeout_s must be > 0, got {self.timeout_s!r}")
+
+
+def _default_inputs() -> dict[str, InputConfig]:
+    return {"phone": InputConfig(100, 0.25), "teleop": InputConfig(50, 0.5),
+            "apf": InputConfig(10, 0.3)}
+
+
+@dataclass
+class ArbiterConfig:
+    """twist_mux-like priorities and timeouts, plus what twist_mux lacks: an explicit active
+    zero when nothing is fresh, hold and ramp after an override, accel limits, an e-stop lock."""
+
+    rate_hz: float = 50.0
+    eps: float = 0.02  # deadband: smaller components are zero, for noisy sources
+    hold_s: float = 0.5
+    recovery_ramp_s: float = 1.0
+    estop_start_engaged: bool = False  # engaged until the first heartbeat
+    estop_heartbeat_timeout_s: float = 0.0  # 0: no heartbeat required
+    absurd_factor: float = 3.0  # commands beyond this x the limits are rejected, not clamped
+    inputs: dict = field(default_factory=_default_inputs)
+    limits: MotionLimits = field(default_factory=lambda: MotionLimits(
+        vx_max=1.0, vx_min=-0.3, vy_max=0.4, wz_max=1.5, ax_max=1.0, ay_max=1.0, aw_max=3.0))
+
+    def __post_init__(self) -> None:
+        positive("arbiter", self, "rate_hz", "absurd_factor")
+        require(finite(self.eps) and 0 <= self.eps < 0.2, "arbiter.eps", "must be in [0, 0.2)")
+        require(finite(self.hold_s, self.recovery_ramp_s, self.estop_heartbeat_timeout_s)
+                and min(self.hold_s, self.recovery_ramp_s, self.estop_heartbeat_timeout_s) >= 0,
+                "arbiter", "hold_s, recovery_ramp_s and estop_heartbeat_timeout_s must be >= 0")
+        require(isinstance(self.inputs, dict) and self.inputs, "arbiter.inputs",
+                "must name at least one input")
+        given = {str(name): spec if isinstance(spec, InputConfig) else
+                 build(InputConfig, spec, f"arbiter.inputs.{name}")
+                 for name, spec in self.inputs.items()}
+        self.inputs = {**_default_inputs(), **given}  # a TOML table adds or changes inputs
+        if isinstance(self.limits, dict):
+            self.limits = build(MotionLimits, self.limits, "arbiter.limits")
+
+
+@dataclass
+class NavConfig:
+    """Everything the navigation branches need."""
+
+    costmap: CostmapConfig = field(default_factory=CostmapConfig)
+    apf: ApfConfig = field(default_factory=ApfConfig)
+    admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
+    user: UserConfig = field(default_factory=UserConfig)
+    reactive: ReactiveConfig = field(default_factory=ReactiveConfig)
+    arbiter: ArbiterConfig = field(default_factory=ArbiterConfig)
+    goal_x: float = 3.0  # the demo's goal, straight ahead in F_R
+    goal_y: float = 0.0
+
+
+def load_nav_config(path: str | Path | None, overrides: dict | None = None) -> NavConfig:
+    """Navigation defaults, updated from a TOML file and then from `overrides`."""
+    return load_toml_config(NavConfig, path, overrides)

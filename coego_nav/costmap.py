@@ -1,0 +1,183 @@
+"""The robot's rolling local costmap in F_R: a Z pass-through, orthogonal projection into a
+grid, a short memory for what left the camera's view, and Nav2's inflation.
+
+Cell (i, j) covers x in [x0 + i res, x0 + (i+1) res) and y in [y0 + j res, ...): rows are x
+(forward), columns are y (left). The robot sits at (0, 0), a little behind the grid's centre
+(`forward_bias`), because what matters is ahead.
+
+Costs follow Nav2: 254 on an obstacle, 253 within the inscribed radius (the robot's centre
+there means a collision), `252 exp(-k (d - r_inscribed))` out to the inflation radius, 0
+beyond. One `cv2.distanceTransform` gives d for every cell at once.
+
+Example:
+    >>> from coego_nav.config import CostmapConfig
+    >>> grid = Costmap(CostmapConfig())
+    >>> grid.update(np.array([[1.0, 0.0, 0.3]]))          # one point, 1 m ahead, 0.3 m high
+    >>> int(grid.cost_at(1.0, 0.0)), int(grid.cost_at(0.8, 0.0)), int(grid.cost_at(0.0, 0.0))
+    (254, 253, 0)
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from coego_nav.config import CostmapConfig
+
+LETHAL, INSCRIBED = 254, 253
+
+
+def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
+            inflation_radius: float, cost_scaling_factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nav2 inflation of a boolean obstacle grid: (uint8 cost, float32 distance in metres to
+    the nearest obstacle cell)."""
+    free = np.where(obstacles, 0, 255).astype(np.uint8)
+    if not obstacles.any():
+        dist = np.full(obstacles.shape, np.inf, np.float32)
+        return np.zeros(obstacles.shape, np.uint8), dist
+    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * np.float32(resolution)
+    decay = 252.0 * np.exp(-cost_scaling_factor * (dist - inscribed_radius))
+    cost = np.where(dist <= inflation_radius, decay, 0.0)
+    cost = np.where(dist <= inscribed_radius, INSCRIBED, cost)
+    cost = np.where(obstacles, LETHAL, cost)
+    return np.clip(cost, 0, 254).astype(np.uint8), dist
+
+
+class Costmap:
+    """A rolling grid fixed to the robot. `update` replaces what the camera sees now and keeps,
+    for `persistence_s`, what it saw before and no longer sees (shifted by the robot's motion)."""
+
+    def __init__(self, cfg: CostmapConfig):
+        self.cfg = cfg
+        self.nx, self.ny = cfg.cells
+        self.x0 = -cfg.size_x * (1.0 - cfg.forward_bias)
+        self.y0 = -cfg.size_y / 2.0
+        res = cfg.resolution
+        xs = self.x0 + (np.arange(self.nx) + 0.5) * res
+        ys = self.y0 + (np.arange(self.ny) + 0.5) * res
+        self.cell_x, self.cell_y = np.meshgrid(xs, ys, indexing="ij")  # (nx, ny) centres
+        self._age = np.full((self.nx, self.ny), np.inf, np.float32)  # s since last marked
+        self._human = np.zeros((self.nx, self.ny), bool)
+        self._visible: np.ndarray | None = None
+        self.obstacles = np.zeros((self.nx, self.ny), bool)
+        self.cost = np.zeros((self.nx, self.ny), np.uint8)
+        self.distance = np.full((self.nx, self.ny), np.inf, np.float32)
+        self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
+        self.stamp: float | None = None
+
+    # -- geometry -----------------------------------------------------------------------------
+    def to_cell(self, x, y):
+        """Cell indices (i, j) of F_R coordinates (arrays or floats); may be out of the grid."""
+        res = self.cfg.resolution
+        return (np.floor((np.asarray(x) - self.x0) / res).astype(np.int64),
+                np.floor((np.asarray(y) - self.y0) / res).astype(np.int64))
+
+    def inside(self, i, j) -> np.ndarray:
+        return (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+
+    def set_view(self, horizontal_fov: float, yaw: float = 0.0, max_range: float | None = None,
+                 origin=(0.0, 0.0)) -> None:
+        """The wedge of cells the camera sees, where a new frame replaces the memory."""
+        r = self.cfg.max_range if max_range is None else max_range
+        dx, dy = self.cell_x - origin[0], self.cell_y - origin[1]
+        bearing = np.arctan2(dy, dx) - yaw
+        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+        self._visible = (np.abs(bearing) <= horizontal_fov / 2) & (np.hypot(dx, dy) <= r)
+
+    # -- updates ------------------------------------------------------------------------------
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Z pass-through and projection: boolean grid of cells holding enough points."""
+        cfg = self.cfg
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        z = pts[:, 2]
+        keep = (z > cfg.ground_tolerance) & (z < cfg.clearance_height) & np.isfinite(pts).all(1)
+        i, j = self.to_cell(pts[keep, 0], pts[keep, 1])
+        ok = self.inside(i, j)
+        counts = np.bincount(i[ok] * self.ny + j[ok], minlength=self.nx * self.ny)
+        return (counts >= cfg.min_points_per_cell).reshape(self.nx, self.ny)
+
+    def shift(self, dx: float, dy: float, dyaw: float) -> None:
+        """The robot moved by (dx, dy, dyaw) in its previous frame: move the memory with it."""
+        if not all(math.isfinite(v) for v in (dx, dy, dyaw)):
+            raise ValueError(f"odometry must be finite, got {(dx, dy, dyaw)}")
+        if dx == dy == dyaw == 0:
+            return
+        res = self.cfg.resolution
+        c, s = math.cos(dyaw), math.sin(dyaw)
+        # new cell centre -> old F_R point -> old cell: p_old = R p_new + t
+        # in (row=x, col=y) index space, the affine map for cv2.warpAffine's inverse mapping
+        a = np.array([[c, -s], [s, c]])
+        off_new = np.array([self.x0, self.y0]) + 0.5 * res
+        t_idx = (a @ off_new + np.array([dx, dy]) - off_new) / res
+        # warpAffine works in (col, row) = (y, x) order
+        m = np.array([[a[1, 1], a[1, 0], t_idx[1]], [a[0, 1], a[0, 0], t_idx[0]]])
+        flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+        self._age = cv2.warpAffine(self._age, m, (self.ny, self.nx), flags=flags,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=float("inf"))
+        human = cv2.warpAffine(self._human.astype(np.uint8), m, (self.ny, self.nx), flags=flags)
+        self._human = human.astype(bool)
+
+    def update(self, points_base: np.ndarray, stamp: float | None = None,
+               dt: float = 0.0) -> None:
+        """Mark this frame's points (N x 3 in F_R); cells in view are replaced, cells out of
+        view age by `dt` and are forgotten after `persistence_s`."""
+        seen = self.project(points_base)
+        self._age += np.float32(dt)
+        if self._visible is None:
+            self._age[:] = np.inf  # no view wedge known: the frame is the whole truth
+        else:
+            self._age[self._visible] = np.inf
+        self._age[seen] = 0.0
+        self.obstacles = self._age <= self.cfg.persistence_s
+        self.stamp = stamp
+        self._inflate()
+
+    def mark_human(self, points_base: np.ndarray) -> None:
+        """Replace the human-height layer with hazards reported by the phone (N x 2 or N x 3
+        in F_R); inflated by the user's half-width so the robot leads the *person* around."""
+        pts = np.asarray(points_base, dtype=np.float64)
+        self._human[:] = False
+        if pts.size:
+            pts = pts.reshape(len(pts), -1)
+            i, j = self.to_cell(pts[:, 0], pts[:, 1])
+            ok = self.inside(i, j) & np.isfinite(pts[:, :2]).all(1)
+            self._human[i[ok], j[ok]] = True
+        self._inflate()
+
+    def clear(self) -> None:
+        """Forget everything (a new scene, or the robot was carried)."""
+        self._age[:] = np.inf
+        self._human[:] = False
+        self.obstacles[:] = False
+        self._inflate()
+
+    def _inflate(self) -> None:
+        cfg = self.cfg
+        self.cost, self.distance = inflate(self.obstacles, cfg.resolution, cfg.inscribed_radius,
+                                           cfg.inflation_radius, cfg.cost_scaling_factor)
+        if self._human.any():
+            r = cfg.human_half_width
+            self.human_cost, hdist = inflate(self._human, cfg.resolution, r,
+                                             max(r, cfg.inflation_radius), cfg.cost_scaling_factor)
+            self.cost = np.maximum(self.cost, self.human_cost)
+            self.distance = np.minimum(self.distance, hdist)
+        else:
+            self.human_cost = np.zeros_like(self.cost)
+
+    # -- queries ------------------------------------------------------------------------------
+    def cost_at(self, x: float, y: float) -> int:
+        """Cost of the cell holding (x, y); off-grid is unknown and reads as 0."""
+        i, j = self.to_cell(x, y)
+        return int(self.cost[i, j]) if self.inside(i, j) else 0
+
+    def distance_at(self, x: float, y: float) -> float:
+        """Distance (m) from (x, y)'s cell to the nearest obstacle; inf if none."""
+        i, j = self.to_cell(x, y)
+        return float(self.distance[i, j]) if self.inside(i, j) else math.inf
+
+    def obstacle_points(self) -> np.ndarray:
+        """(N, 2) F_R centres of every lethal cell, both layers."""
+        mask = self.obstacles | self._human
+        return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)

@@ -1,0 +1,139 @@
+"""The robot branch: depth frame -> points in F_R -> costmap -> APF -> admittance -> v_APF.
+
+Back-projection uses rays precomputed per camera and mount (decimated), so a frame costs a
+multiply-add and the grid update; the camera's view wedge tells the costmap which cells this
+frame replaces and which it only remembers.
+
+Example:
+    >>> from coego_nav.config import NavConfig
+    >>> from coego_nav.geometry import CameraMount
+    >>> from coego_nav.raycast import K_D435, render, to_z16
+    >>> mount = CameraMount(height=0.4)
+    >>> branch = RobotBranch(NavConfig(), mount)
+    >>> frame = DepthFrame.from_array(to_z16(render(K_D435, mount)), K_D435, 0.0)
+    >>> step = branch.process(frame, (3.0, 0.0))
+    >>> step.command.source, step.plan.mode, step.command.twist.vx > 0
+    ('apf', 'apf', True)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from coego_nav.admittance import Admittance
+from coego_nav.apf import ApfPlan, ApfPlanner
+from coego_nav.config import NavConfig
+from coego_nav.costmap import Costmap
+from coego_nav.depth import DepthFrame, DepthFrameError, pixel_rays
+from coego_nav.geometry import CameraMount, Intrinsics
+from coego_nav.messages import HumanHazard, Twist, VelocityCommand
+
+MIN_DEPTH = 0.10  # m; nearer readings of a D435 are noise (its minimum range is ~0.17 m)
+
+
+@dataclass(frozen=True)
+class RobotStep:
+    """One frame's outcome: the command for the arbiter and the plan behind it."""
+
+    command: VelocityCommand
+    plan: ApfPlan
+    points: int  # obstacle-height points projected
+
+
+class _Rays:
+    """Base-frame rays of the decimated pixels for one camera and mount."""
+
+    def __init__(self, k: Intrinsics, mount: CameraMount, decimation: int):
+        t = mount.T_base_optical()
+        rays = pixel_rays(k, decimation) @ t[:3, :3].T
+        self.rays = rays.reshape(-1, 3).astype(np.float32)
+        self.origin = t[:3, 3].astype(np.float32)
+        self.decimation = decimation
+        self.hfov = 2 * math.atan(k.width / 2 / k.fx)
+
+
+class RobotBranch:
+    """Stateful: the costmap's memory, the admittance velocity, the APF's escape episode."""
+
+    def __init__(self, cfg: NavConfig, mount: CameraMount):
+        self.cfg = cfg
+        self.mount = mount
+        self.costmap = Costmap(cfg.costmap)
+        self.planner = ApfPlanner(cfg.apf, cfg.costmap.inscribed_radius)
+        self.admittance = Admittance(cfg.admittance)
+        self.counters: Counter[str] = Counter()
+        self._rays: dict[tuple, _Rays] = {}
+        self._last_stamp: float | None = None
+
+    def reset(self) -> None:
+        """A new scene: forget the map, the velocity and the escape state."""
+        self.costmap.clear()
+        self.planner.reset()
+        self.admittance.reset()
+        self._last_stamp = None
+
+    def points(self, frame: DepthFrame) -> np.ndarray:
+        """N x 3 points in F_R from the (decimated) valid pixels of `frame`."""
+        dec = self.cfg.costmap.decimation
+        key = (frame.intrinsics, dec)
+        rays = self._rays.get(key)
+        if rays is None:
+            rays = self._rays[key] = _Rays(frame.intrinsics, self.mount, dec)
+            self.costmap.set_view(rays.hfov, self.mount.yaw, origin=(self.mount.x, self.mount.y))
+        z = frame.data[::dec, ::dec].reshape(-1).astype(np.float32)
+        if frame.is_raw:
+            z *= np.float32(frame.depth_scale)
+        with np.errstate(invalid="ignore"):
+            ok = (z >= MIN_DEPTH) & (z <= self.cfg.costmap.max_range)  # NaN compares False
+        return rays.rays[ok] * z[ok, None] + rays.origin
+
+    def process(self, frame: DepthFrame, goal_xy, motion=(0.0, 0.0, 0.0)) -> RobotStep:
+        """Update the map with `frame`, plan toward `goal_xy` (F_R) and step the admittance.
+
+        `motion` is the robot's (dx, dy, dyaw) since the previous frame, in that frame's F_R.
+        A frame that cannot be used, or an impossible goal, yields an active zero command.
+        """
+        if not isinstance(frame, DepthFrame):
+            raise DepthFrameError(f"expected a DepthFrame, got {type(frame).__name__}")
+        if self._last_stamp is not None and frame.stamp < self._last_stamp:
+            self.counters["stamp_backwards"] += 1
+            return self._stop(frame.stamp, "depth frame older than the last one")
+        dt = 0.0 if self._last_stamp is None else min(0.5, frame.stamp - self._last_stamp)
+        self._last_stamp = frame.stamp
+        try:
+            self.costmap.shift(*motion)
+        except (TypeError, ValueError) as exc:
+            self.counters["bad_odometry"] += 1
+            return self._stop(frame.stamp, f"bad odometry: {exc}")
+        pts = self.points(frame)
+        self.costmap.update(pts, frame.stamp, dt)
+        plan = self.planner.plan(self.costmap, goal_xy, frame.stamp)
+        if plan.mode in ("invalid_goal", "unreachable"):
+            self.counters[plan.mode] += 1
+            self.admittance.reset()
+            return RobotStep(VelocityCommand(frame.stamp, "apf", Twist(), True,
+                                             f"{plan.mode}: {plan.detail}"), plan, len(pts))
+        twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
+        active = plan.mode != "arrived"
+        if not active:
+            self.admittance.reset()
+            twist = Twist()
+        return RobotStep(VelocityCommand(frame.stamp, "apf", twist, active, plan.mode),
+                         plan, len(pts))
+
+    def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
+        """The phone's hazards, moved from the user frame into F_R with the user's estimated
+        place beside the robot (`user.offset_x/y`, headings assumed aligned by the harness)."""
+        u = self.cfg.user
+        pts = np.array([[u.offset_x + h.point_user[0], u.offset_y + h.point_user[1]]
+                        for h in hazards]).reshape(-1, 2)
+        self.costmap.mark_human(pts)
+
+    def _stop(self, stamp: float, why: str) -> RobotStep:
+        self.admittance.reset()
+        plan = ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "invalid_input", math.nan, detail=why)
+        return RobotStep(VelocityCommand(stamp, "apf", Twist(), True, why), plan, 0)

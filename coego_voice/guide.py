@@ -1,0 +1,122 @@
+"""Both branches, the arbiter and the voice loop, wired so that speech follows motion.
+
+- robot depth -> the voice loop's sentinel (narration) and the robot branch (v_APF);
+- phone depth + gravity -> the phone branch (v_human), its coverage state (a speed cap and one
+  spoken warning) and, optionally, its hazards into the robot's human-height costmap layer;
+- `tick` runs the arbiter; each change of its source becomes an `ArbiterEvent` for the
+  narrator, which announces overrides with their reason, a stale stop once, never says
+  "clear" while an override or stop holds, and merges the two branches' warnings of one hazard.
+
+Example:
+    >>> guide = Guide.for_tests()
+    >>> guide.tick(0.0).selected   # nothing has spoken yet: an active zero
+    'stop'
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from coego_nav.arbiter import Arbiter, ArbiterOutput
+from coego_nav.depth import DepthFrame
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
+from coego_nav.reactive import PhoneBranch, PhoneResult
+from coego_nav.robot_branch import RobotBranch, RobotStep
+from coego_voice.loop import VoiceLoop
+from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+
+
+def to_arbiter_event(change: SourceChange, inputs) -> ArbiterEvent | None:
+    """The narrator's view of an arbiter change; None for changes it has nothing to say on."""
+    side = band = ""
+    if change.hazard is not None:
+        side, band = change.hazard.side, change.hazard.band
+    reason = change.detail or change.reason.value
+    if change.reason is ChangeReason.ESTOP:
+        return ArbiterEvent(change.stamp, ArbiterEventKind.ESTOP, True, reason)
+    if change.previous == "estop":
+        return ArbiterEvent(change.stamp, ArbiterEventKind.ESTOP_RELEASED, False, reason)
+    if change.reason is ChangeReason.OVERRIDE:
+        return ArbiterEvent(change.stamp, ArbiterEventKind.OVERRIDE_STARTED, change.braking,
+                            reason, side, band)
+    if change.reason is ChangeReason.STALE and change.selected == "stop":
+        return ArbiterEvent(change.stamp, ArbiterEventKind.STALE_STOP, True, reason)
+    if change.selected in inputs and change.reason in (ChangeReason.RECOVERED,
+                                                       ChangeReason.STALE):
+        return ArbiterEvent(change.stamp, ArbiterEventKind.OVERRIDE_ENDED, False, reason)
+    return None
+
+
+class Guide:
+    """The whole guide-dog loop on one thread, with an injected clock."""
+
+    def __init__(self, voice: VoiceLoop, clock: Callable[[], float] = time.monotonic,
+                 plan_around_human_hazards: bool = False):
+        cfg = voice.config
+        self.voice = voice
+        self.clock = clock
+        self.robot = RobotBranch(cfg.nav, cfg.mount.to_mount())
+        self.phone = PhoneBranch(cfg.nav)
+        self.arbiter = Arbiter(cfg.nav.arbiter, clock)
+        self.plan_around_human_hazards = plan_around_human_hazards
+        self._phone_zone = "inactive"
+        self.outputs: list[ArbiterOutput] = []
+
+    @classmethod
+    def for_tests(cls, **kwargs) -> Guide:
+        clock = kwargs.pop("clock", None) or (lambda: 0.0)
+        return cls(VoiceLoop.for_tests(clock=clock), clock=clock, **kwargs)
+
+    @property
+    def records(self) -> list[dict]:
+        return self.voice.records
+
+    def robot_frame(self, frame: DepthFrame, goal_xy, motion=(0.0, 0.0, 0.0)) -> RobotStep:
+        """A robot depth frame: narration first (the fast, cheap path), then v_APF."""
+        self.voice.step(frame)
+        step = self.robot.process(frame, goal_xy, motion)
+        self.arbiter.submit(step.command, self.clock())
+        return step
+
+    def phone_frame(self, frame: DepthFrame, gravity, walking_speed: float = 0.0
+                    ) -> PhoneResult | None:
+        """A phone depth frame with its gravity vector; None when it was unusable."""
+        result = self.phone.process(frame, gravity, walking_speed)
+        if result is None:
+            self.voice.record(self.clock(), "phone_rejected", error=self.phone.errors[-1])
+            return None
+        for event in result.events:
+            if isinstance(event, CoverageEvent):
+                cap = self.phone.cfg.reactive.coverage_speed_cap if event.lost else 1.0
+                self.arbiter.set_speed_cap(cap)
+                self.voice.on_arbiter(event)
+        if self.plan_around_human_hazards:
+            self.robot.add_human_hazards([result.hazard] if result.hazard is not None else [])
+        self.arbiter.submit(result.command, self.clock())
+        if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
+                and result.zone != "inactive" and result.hazard is not None):
+            # brake <-> evade within one override: the same source, a new thing to say
+            self.voice.on_arbiter(ArbiterEvent(self.clock(), ArbiterEventKind.OVERRIDE_STARTED,
+                                               result.command.braking, result.command.reason,
+                                               result.hazard.side, result.hazard.band))
+        self._phone_zone = result.zone
+        return result
+
+    def tick(self, now: float | None = None) -> ArbiterOutput:
+        """One arbiter cycle; its source changes go to the narrator."""
+        out = self.arbiter.tick(self.clock() if now is None else now)
+        for change in out.events:
+            self.voice.record(change.stamp, "source_change", **change.to_json())
+            event = to_arbiter_event(change, self.arbiter.cfg.inputs)
+            if event is not None:
+                self.voice.on_arbiter(event)
+        self.outputs.append(out)
+        return out
+
+    def command_record(self, out: ArbiterOutput) -> dict:
+        """A loggable line for one output."""
+        t = out.twist
+        return {"t": None if not math.isfinite(out.stamp) else round(out.stamp, 3),
+                "source": out.selected, "braking": out.braking, **t.to_json()}

@@ -1,0 +1,171 @@
+"""Costmap, inflation, APF (with its failure modes) and admittance control."""
+
+import math
+
+import numpy as np
+import pytest
+from nav_world import drive
+
+from coego_nav.admittance import Admittance
+from coego_nav.apf import ApfPlanner, attraction, repulsion
+from coego_nav.config import (
+    AdmittanceConfig, ApfConfig, ConfigError, CostmapConfig, MotionLimits, NavConfig,
+)
+from coego_nav.costmap import INSCRIBED, LETHAL, Costmap
+from coego_nav.depth import DepthFrame
+from coego_nav.geometry import CameraMount
+from coego_nav.raycast import K_D435, render, to_z16
+from coego_nav.robot_branch import RobotBranch
+
+
+def test_z_pass_through_drops_floor_and_overhead_points():
+    grid = Costmap(CostmapConfig())
+    pts = np.array([[1.0, 0.0, 0.01],   # floor
+                    [1.5, 0.0, 1.60],   # a lamp the robot passes under
+                    [2.0, 0.5, 0.30]])  # a box
+    assert grid.project(pts).sum() == 1
+    grid.update(pts)
+    assert grid.cost_at(2.0, 0.5) == LETHAL and grid.cost_at(1.0, 0.0) == 0
+    assert grid.cost_at(1.5, 0.0) == 0
+
+
+def test_inflation_follows_nav2():
+    cfg = CostmapConfig(resolution=0.05, inscribed_radius=0.25, inflation_radius=0.7,
+                        cost_scaling_factor=3.0)
+    grid = Costmap(cfg)
+    grid.update(np.array([[1.0, 0.0, 0.3]]))
+    ox, oy = 1.0, 0.0
+    i, j = grid.to_cell(ox, oy)
+    cx, cy = grid.cell_x[i, j], grid.cell_y[i, j]
+    for d in (0.1, 0.25, 0.4, 0.6):
+        c = grid.cost_at(cx + d, cy)
+        if d <= cfg.inscribed_radius:
+            assert c == INSCRIBED
+        else:
+            expected = 252 * math.exp(-cfg.cost_scaling_factor * (d - cfg.inscribed_radius))
+            assert c == pytest.approx(expected, abs=1.5)
+    assert grid.cost_at(cx + 0.8, cy) == 0  # beyond the inflation radius
+    with pytest.raises(ConfigError, match="inflation_radius"):
+        CostmapConfig(inscribed_radius=0.5, inflation_radius=0.3)
+
+
+def test_memory_follows_odometry_and_fades_outside_the_view():
+    grid = Costmap(CostmapConfig(persistence_s=1.0))
+    grid.set_view(math.radians(90))  # looking ahead, +-45 degrees
+    grid.update(np.array([[1.0, 0.0, 0.3]]), dt=0.1)
+    grid.shift(0.0, 0.0, math.pi / 2)  # turned left on the spot: the box is now on the right
+    grid.update(np.zeros((0, 3)), dt=0.1)
+    assert grid.cost_at(0.0, -1.0) >= INSCRIBED and grid.cost_at(1.0, 0.0) == 0  # +-1 cell
+    for _ in range(12):  # 1.2 s without seeing it
+        grid.update(np.zeros((0, 3)), dt=0.1)
+    assert grid.cost_at(0.0, -1.0) == 0
+    grid.update(np.array([[1.0, 0.0, 0.3]]), dt=0.1)
+    grid.update(np.zeros((0, 3)), dt=0.1)  # in view and not seen again: cleared at once
+    assert grid.cost_at(1.0, 0.0) == 0
+    with pytest.raises(ValueError, match="finite"):
+        grid.shift(math.nan, 0.0, 0.0)
+
+
+def test_attraction_is_quadratic_near_conical_far_and_bounded():
+    cfg = ApfConfig(k_attract=1.0, quadratic_radius=1.0, max_attraction=5.0)
+    assert np.allclose(attraction(np.array([0.5, 0.0]), cfg), [0.5, 0.0])
+    assert np.allclose(attraction(np.array([3.0, 4.0]), cfg), [0.6, 0.8])  # |F| = k d*
+    capped = attraction(np.array([3.0, 4.0]), ApfConfig(k_attract=10, max_attraction=2.0))
+    assert np.hypot(*capped) == pytest.approx(2.0)
+
+
+def test_repulsion_is_khatib_and_zero_beyond_rho0():
+    cfg = ApfConfig(eta=0.1, rho0=0.5, max_repulsion=100.0)
+    f = repulsion(np.array([[0.5, 0.0]]), cfg, inscribed_radius=0.2)  # rho = 0.3
+    expected = 0.1 * (1 / 0.3 - 1 / 0.5) / 0.3 ** 2
+    assert f[0] == pytest.approx(-expected) and f[1] == pytest.approx(0.0)
+    assert np.allclose(repulsion(np.array([[0.8, 0.0]]), cfg, 0.2), 0.0)
+    wall = np.stack([np.full(40, 0.5), np.linspace(-1, 1, 40)], 1)
+    post = np.array([[0.5, 0.0]])
+    # one term per sector: a long wall pushes about as hard as a post, not forty times
+    assert np.hypot(*repulsion(wall, cfg, 0.2)) < 3 * np.hypot(*repulsion(post, cfg, 0.2))
+
+
+SCENES = {
+    "open floor": [],
+    "obstacle dead ahead on the goal line": [((1.5, -0.3), (1.9, 0.3))],
+    "U-shaped trap": [((2.0, -0.8), (2.2, 0.8)), ((1.0, 0.8), (2.2, 1.0)),
+                      ((1.0, -1.0), (2.2, -0.8))],
+    "narrow passage": [((1.5, 0.35), (2.5, 1.5)), ((1.5, -1.5), (2.5, -0.35))],
+}
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_apf_reaches_the_goal_in_its_known_failure_cases(name):
+    boxes = SCENES[name]
+    reached, t, clearance, trace, planner = drive(boxes, (4.0, 0.0), max_time=45.0)
+    assert reached, f"{name}: goal not reached in 45 s"
+    assert clearance > NavConfig().costmap.inscribed_radius * 0.9, f"{name}: touched a box"
+    if name != "open floor":
+        assert planner.escapes >= 1  # the plain field alone stalls here
+
+
+def test_symmetric_standstill_is_detected_and_escaped_sideways():
+    grid = Costmap(CostmapConfig())
+    wall = np.stack([np.full(21, 0.5), np.linspace(-0.5, 0.5, 21), np.full(21, 0.3)], 1)
+    grid.update(wall)
+    field = attraction(np.array([3.0, 0.0]), ApfConfig()) + repulsion(
+        grid.obstacle_points(), ApfConfig(), 0.25)
+    assert field[0] < 0 and abs(field[1]) < 0.05  # the plain field has no way round
+    plan = ApfPlanner(ApfConfig(), 0.25).plan(grid, (3.0, 0.0), now=0.0)
+    assert plan.mode == "escape" and abs(plan.subgoal[1]) > 0.3  # the search has one
+
+
+def test_goal_behind_a_long_wall_is_reported_and_the_robot_stays_clear():
+    wall = [((1.5, -20.0), (1.7, 20.0))]
+    reached, _, clearance, trace, planner = drive(wall, (4.0, 0.0), max_time=20.0)
+    assert not reached and clearance > 0.2
+    assert "unreachable" in [m for *_, m in trace]
+
+
+def test_invalid_goal_is_an_explicit_mode():
+    grid = Costmap(CostmapConfig())
+    grid.update(np.zeros((0, 3)))
+    plan = ApfPlanner(ApfConfig(), 0.25).plan(grid, (math.nan, 1.0), 0.0)
+    assert plan.mode == "invalid_goal" and plan.force == (0.0, 0.0)
+
+
+def test_admittance_first_order_response_and_limits():
+    cfg = AdmittanceConfig(mass=1.0, damping=2.0, limits=MotionLimits(vx_max=2.0, ax_max=100.0))
+    ctl = Admittance(cfg)
+    out = [ctl.step((1.0, 0.0), 0.01).vx for _ in range(50)]  # 0.5 s = one time constant
+    assert out[-1] == pytest.approx(0.5 * (1 - math.exp(-1)), rel=0.02)  # F/D (1 - e^-1)
+    ctl = Admittance(AdmittanceConfig())
+    for _ in range(300):
+        twist = ctl.step((0.0, 3.0), 0.02)  # pushed to the left: turn to face it
+    assert twist.wz == 0.0 or abs(twist.wz) <= AdmittanceConfig().limits.wz_max
+    first = Admittance(AdmittanceConfig()).step((0.0, 3.0), 0.02)
+    assert first.wz > 0 and first.vx >= 0
+    with pytest.raises(ValueError):
+        Admittance(AdmittanceConfig()).step((math.nan, 0.0), 0.02)
+
+
+def test_robot_branch_from_a_real_depth_render_plans_around_a_box():
+    mount = CameraMount(height=0.4, pitch=math.radians(10))
+    branch = RobotBranch(NavConfig(), mount)
+    depth = to_z16(render(K_D435, mount, [((0.7, -0.05, 0.0), (1.0, 0.6, 0.5))]))
+    for k in range(10):
+        step = branch.process(DepthFrame.from_array(depth, K_D435, k / 30), (3.0, 0.0))
+    assert branch.costmap.cost_at(0.75, 0.2) >= INSCRIBED
+    assert step.command.active and step.command.twist.wz < 0  # the box is on the left: go right
+
+
+def test_robot_branch_bad_inputs_stop_safely():
+    mount = CameraMount(height=0.4)
+    branch = RobotBranch(NavConfig(), mount)
+    floor = to_z16(render(K_D435, mount))
+    branch.process(DepthFrame.from_array(floor, K_D435, 1.0), (3.0, 0.0))
+    older = branch.process(DepthFrame.from_array(floor, K_D435, 0.5), (3.0, 0.0))
+    assert older.command.braking and branch.counters["stamp_backwards"] == 1
+    odo = branch.process(DepthFrame.from_array(floor, K_D435, 1.1), (3.0, 0.0),
+                         motion=(math.nan, 0, 0))
+    assert odo.command.braking and "odometry" in odo.command.reason
+    nan_goal = branch.process(DepthFrame.from_array(floor, K_D435, 1.2), (math.nan, 0.0))
+    assert nan_goal.command.braking and nan_goal.plan.mode == "invalid_goal"
+    with pytest.raises(Exception, match="DepthFrame"):
+        branch.process(np.zeros((480, 848)), (3.0, 0.0))

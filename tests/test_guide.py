@@ -1,0 +1,130 @@
+"""Both branches driven by scripted frames: the commands and the speech, asserted together."""
+
+import math
+
+from coego_nav.depth import DepthFrame
+from coego_nav.geometry import CameraMount
+from coego_nav.raycast import K_D435, render, to_z16
+from coego_nav.reactive import K_PHONE
+from coego_voice.guide import Guide
+
+CHEST = 1.3
+UPRIGHT = (0.0, 9.81, 0.0)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def robot_depth(guide, boxes=()):
+    return to_z16(render(K_D435, guide.robot.mount, list(boxes)))
+
+
+def phone_depth(boxes=(), pitch_deg=0.0):
+    return render(K_PHONE, CameraMount(height=CHEST, pitch=math.radians(pitch_deg)), list(boxes),
+                  max_range=4.0)
+
+
+def run(guide, clock, seconds, robot_boxes=(), phone_boxes=(), robot=True, phone=True,
+        phone_pitch=0.0):
+    """30 Hz frames from each branch (when on), the arbiter at 50 Hz."""
+    robot_z = robot_depth(guide, robot_boxes)
+    phone_z = phone_depth(phone_boxes, phone_pitch)
+    p = math.radians(phone_pitch)
+    gravity = (0.0, 9.81 * math.cos(p), 9.81 * math.sin(p))
+    outs = []
+    end = clock.t + seconds
+    next_frame = clock.t
+    while clock.t < end - 1e-9:
+        if clock.t >= next_frame - 1e-9:
+            if robot:
+                guide.robot_frame(DepthFrame.from_array(robot_z, K_D435, clock.t), (3.0, 0.0))
+            if phone:
+                guide.phone_frame(DepthFrame.from_array(phone_z, K_PHONE, clock.t), gravity, 0.8)
+            next_frame += 1 / 30
+        outs.append(guide.tick(clock.t))
+        clock.t = round(clock.t + 0.02, 6)
+    return outs
+
+
+def spoken(guide):
+    return [r["text"] for r in guide.records if r["event"] == "speak"]
+
+
+def new_guide():
+    clock = Clock()
+    return Guide.for_tests(clock=clock), clock
+
+
+LAMP = ((0.7, -0.3, 1.45), (1.0, 0.3, 1.7))  # head height, 0.7 m in front of the user
+
+
+def test_head_height_brake_is_announced_with_its_reason_and_resumes():
+    guide, clock = new_guide()
+    walking = run(guide, clock, 1.5)
+    assert walking[-1].selected == "apf" and walking[-1].twist.vx > 0.2
+    braking = run(guide, clock, 1.0, phone_boxes=[LAMP])
+    assert braking[-1].selected == "phone" and braking[-1].braking
+    assert braking[-1].twist.vx == 0.0
+    first_zero = next(o for o in braking if o.selected == "phone")
+    assert first_zero.twist.vx == 0.0  # immediately, not ramped down
+    assert spoken(guide).count("Stopping: obstacle at head height, ahead.") == 1
+    resumed = run(guide, clock, 2.0)
+    assert resumed[-1].selected == "apf" and resumed[-1].twist.vx > 0
+    texts = spoken(guide)
+    assert texts[-1] == "Going on." and "Path clear." not in texts
+
+
+def test_camera_lost_stops_and_is_said_once_even_while_the_phone_talks():
+    guide, clock = new_guide()
+    run(guide, clock, 1.0)
+    outs = run(guide, clock, 2.0, robot=False)  # the robot camera goes silent
+    assert outs[-1].selected == "stop" and outs[-1].twist.vx == 0.0 and outs[-1].braking
+    assert spoken(guide).count("Camera lost, stopping.") == 1
+
+
+def test_one_hazard_seen_by_both_branches_is_one_warning_not_two():
+    guide, clock = new_guide()
+    run(guide, clock, 0.5)
+    box = ((0.45, -0.3, 0.0), (0.8, 0.3, 1.0))  # a cabinet: both viewpoints see it
+    outs = run(guide, clock, 1.0, robot_boxes=[box], phone_boxes=[box])
+    assert outs[-1].braking
+    urgent = [r for r in guide.records if r["event"] == "speak" and r["priority"] == "urgent"]
+    assert len(urgent) == 1, [r["text"] for r in urgent]
+    merged = [r for r in guide.records if r["event"] == "drop" and "merged" in r["reason"]]
+    assert merged
+
+
+def test_no_clear_while_an_override_holds():
+    guide, clock = new_guide()
+    guide.voice.narrator.update_settings(speak_clear=True)
+    run(guide, clock, 0.5)
+    box = ((0.45, -0.3, 0.0), (0.8, 0.3, 1.0))
+    run(guide, clock, 1.0, robot_boxes=[box], phone_boxes=[box])
+    # the robot's view clears but the phone still brakes: no "Path clear."
+    run(guide, clock, 0.5, robot_boxes=[], phone_boxes=[box])
+    assert "Path clear." not in spoken(guide)
+
+
+def test_phone_bent_down_warns_once_and_caps_the_speed():
+    guide, clock = new_guide()
+    run(guide, clock, 2.0)
+    full = guide.arbiter.output.vx
+    outs = run(guide, clock, 2.0, phone_pitch=40.0)
+    texts = spoken(guide)
+    assert texts.count("Phone pointing down: I may miss obstacles at head height.") == 1
+    assert guide.arbiter.speed_cap < 1.0 and outs[-1].twist.vx < full
+
+
+def test_bad_phone_frames_are_counted_and_the_loop_goes_on():
+    guide, clock = new_guide()
+    run(guide, clock, 0.5)
+    frame = DepthFrame.from_array(phone_depth(), K_PHONE, clock.t)
+    assert guide.phone_frame(frame, (math.nan, 0, 0)) is None
+    assert guide.phone.counters["rejected"] == 1
+    assert any(r["event"] == "phone_rejected" for r in guide.records)
+    assert run(guide, clock, 0.5)[-1].selected == "apf"
