@@ -104,6 +104,11 @@ class ApfPlanner:
         self._escape = None
         self._side = 0
 
+    def hold_progress(self) -> None:
+        """The robot is not moving on purpose (replayed stills, a brake): progress toward the
+        goal cannot be judged, so the no-progress rule must not fire."""
+        self._progress.clear()
+
     @property
     def escaping(self) -> bool:
         return self._escape is not None

@@ -146,7 +146,7 @@ class ApfConfig:
     clearance from the robot's body (distance minus the inscribed radius).
     """
 
-    k_attract: float = 1.2
+    k_attract: float = 1.6  # far from the goal: |F| = 1.6, steady speed F/D = 0.8 m/s
     quadratic_radius: float = 1.0
     max_attraction: float = 1.6
     eta: float = 0.04

@@ -93,10 +93,14 @@ class Costmap:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         z = pts[:, 2]
         keep = (z > cfg.ground_tolerance) & (z < cfg.clearance_height) & np.isfinite(pts).all(1)
-        i, j = self.to_cell(pts[keep, 0], pts[keep, 1])
+        return self.project_xy(pts[keep, 0], pts[keep, 1])
+
+    def project_xy(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Projection of points already through the Z pass-through (finite x, y in F_R)."""
+        i, j = self.to_cell(np.asarray(x, np.float64), np.asarray(y, np.float64))
         ok = self.inside(i, j)
         counts = np.bincount(i[ok] * self.ny + j[ok], minlength=self.nx * self.ny)
-        return (counts >= cfg.min_points_per_cell).reshape(self.nx, self.ny)
+        return (counts >= self.cfg.min_points_per_cell).reshape(self.nx, self.ny)
 
     def shift(self, dx: float, dy: float, dyaw: float) -> None:
         """The robot moved by (dx, dy, dyaw) in its previous frame: move the memory with it."""
@@ -123,7 +127,10 @@ class Costmap:
                dt: float = 0.0) -> None:
         """Mark this frame's points (N x 3 in F_R); cells in view are replaced, cells out of
         view age by `dt` and are forgotten after `persistence_s`."""
-        seen = self.project(points_base)
+        self.update_seen(self.project(points_base), stamp, dt)
+
+    def update_seen(self, seen: np.ndarray, stamp: float | None = None, dt: float = 0.0) -> None:
+        """`update` with this frame's occupied cells already projected (see `project_xy`)."""
         self._age += np.float32(dt)
         if self._visible is None:
             self._age[:] = np.inf  # no view wedge known: the frame is the whole truth

@@ -69,15 +69,17 @@ def levelling_rotation(gravity) -> np.ndarray:
         raise GravityError(f"gravity must be three numbers, got {gravity!r}") from None
     if g.shape != (3,) or not np.isfinite(g).all():
         raise GravityError(f"gravity must be three finite numbers, got {gravity!r}")
-    n = float(np.linalg.norm(g))
+    n = math.sqrt(float(g @ g))
     if n < 1e-3:
         raise GravityError(f"gravity vector has (almost) zero length: {gravity!r}")
     up = -g / n
     forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
-    if np.linalg.norm(forward) < 0.2:  # looking at the floor or the sky: use the top edge
+    if float(forward @ forward) < 0.04:  # looking at the floor or the sky: use the top edge
         forward = np.array([0.0, -1.0, 0.0]) - (-up[1]) * up
-    forward /= np.linalg.norm(forward)
-    left = np.cross(up, forward)
+    forward /= math.sqrt(float(forward @ forward))
+    left = np.array([up[1] * forward[2] - up[2] * forward[1],  # up x forward, written out:
+                     up[2] * forward[0] - up[0] * forward[2],  # np.cross costs more than
+                     up[0] * forward[1] - up[1] * forward[0]])  # the rest of this function
     return np.stack([forward, left, up])
 
 
@@ -110,7 +112,7 @@ class PhoneBranch:
     def _rays_for(self, k: Intrinsics) -> np.ndarray:
         rays = self._rays.get(k)
         if rays is None:
-            rays = self._rays[k] = pixel_rays(k, self.cfg.reactive.decimation)
+            rays = self._rays[k] = pixel_rays(k, self.cfg.reactive.decimation).astype(np.float32)
         return rays
 
     def _reject(self, why: str) -> None:
@@ -138,13 +140,16 @@ class PhoneBranch:
         cfg, user = self.cfg.reactive, self.cfg.user
         dec = cfg.decimation
         rays = self._rays_for(frame.intrinsics)
-        z = frame.metres()[::dec, ::dec].astype(np.float64)
+        z = frame.data[::dec, ::dec].astype(np.float32)
+        if frame.is_raw:
+            z *= np.float32(frame.depth_scale)
         with np.errstate(invalid="ignore"):
             valid = (z >= cfg.min_range) & (z <= cfg.max_range)  # NaN compares False
-        z = np.where(valid, z, 0.0)
-        dirs = rays @ rot.T
-        x, y = dirs[..., 0] * z, dirs[..., 1] * z
-        h = dirs[..., 2] * z + user.chest_height
+        # per-pixel 3x3 product in C, split into contiguous planes (strided views are slow)
+        dx, dy, dz = cv2.split(cv2.transform(rays, rot.astype(np.float32)))
+        with np.errstate(invalid="ignore"):  # invalid pixels may be NaN; `valid` masks them
+            x, y = dx * z, dy * z
+            h = dz * z + np.float32(user.chest_height)
         body = valid & (h >= user.knee_ratio * user.height) & (h <= user.height + user.head_margin)
         corridor = body & (x > 0) & (np.abs(y) <= user.half_width) & (x <= cfg.warning_distance)
         pitch = math.degrees(math.asin(max(-1.0, min(1.0, float(rot[2, 2])))))
@@ -160,27 +165,30 @@ class PhoneBranch:
 
     def _nearest(self, stamp, corridor, x, y, h, speed) -> HumanHazard | None:
         cfg = self.cfg.reactive
-        if cv2.countNonZero(corridor.view(np.uint8)) < cfg.min_cluster_px:
+        mask = corridor.view(np.uint8)
+        if cv2.countNonZero(mask) < cfg.min_cluster_px:
             return None
-        mask = corridor.astype(np.uint8)
         count, labels = cv2.connectedComponents(mask, connectivity=8)
-        vs, us = np.nonzero(mask)
-        own = labels[vs, us]
-        sizes = np.bincount(own, minlength=count)
-        big = sizes >= cfg.min_cluster_px
-        big[0] = False
-        keep = big[own]
-        if not keep.any():
-            return None
-        vs, us, own = vs[keep], us[keep], own[keep]
-        xs = x[vs, us]
+        xy = cv2.findNonZero(mask).reshape(-1, 2)  # several times faster than np.nonzero
+        flat = xy[:, 1] * mask.shape[1] + xy[:, 0]  # flat `take`s beat 2-D fancy indexing
+        own = labels.reshape(-1).take(flat)
+        if count == 2:  # one cluster (the common case), of at least min_cluster_px already
+            sizes = np.array([0, len(own)])
+        else:
+            sizes = np.bincount(own, minlength=count)
+            sizes[0] = 0
+            keep = (sizes >= cfg.min_cluster_px)[own]
+            if not keep.any():
+                return None
+            flat, own = flat[keep], own[keep]
+        xs = x.reshape(-1).take(flat)
         k = min(len(xs) - 1, int(len(xs) * cfg.percentile / 100.0))
         idx = int(np.argpartition(xs, k)[k])
         px = float(xs[idx])
         # where the near face is, not one pixel of it: a wide lamp is "ahead", not at its edge
-        face = (own == own[idx]) & (xs <= px + NEAR_FACE_DEPTH)
-        py = float(np.median(y[vs[face], us[face]]))
-        pz = float(np.median(h[vs[face], us[face]]))
+        face = flat[(own == own[idx]) & (xs <= px + NEAR_FACE_DEPTH)]
+        py = float(y.reshape(-1).take(face).mean())
+        pz = float(h.reshape(-1).take(face).mean())
         return self._hazard(stamp, px, py, pz, speed, int(sizes[own[idx]]))
 
     def _hazard(self, stamp, px, py, pz, speed, cluster) -> HumanHazard:

@@ -45,12 +45,13 @@ class RobotStep:
 
 
 class _Rays:
-    """Base-frame rays of the decimated pixels for one camera and mount."""
+    """Base-frame rays of the decimated pixels for one camera and mount, one flat float32
+    array per axis, so a frame is a few vectorized multiply-adds."""
 
     def __init__(self, k: Intrinsics, mount: CameraMount, decimation: int):
         t = mount.T_base_optical()
-        rays = pixel_rays(k, decimation) @ t[:3, :3].T
-        self.rays = rays.reshape(-1, 3).astype(np.float32)
+        rays = (pixel_rays(k, decimation) @ t[:3, :3].T).reshape(-1, 3).astype(np.float32)
+        self.x, self.y, self.z = (np.ascontiguousarray(rays[:, i]) for i in range(3))
         self.origin = t[:3, 3].astype(np.float32)
         self.decimation = decimation
         self.hfov = 2 * math.atan(k.width / 2 / k.fx)
@@ -76,20 +77,46 @@ class RobotBranch:
         self.admittance.reset()
         self._last_stamp = None
 
-    def points(self, frame: DepthFrame) -> np.ndarray:
-        """N x 3 points in F_R from the (decimated) valid pixels of `frame`."""
+    def _rays_for(self, frame: DepthFrame) -> _Rays:
         dec = self.cfg.costmap.decimation
         key = (frame.intrinsics, dec)
         rays = self._rays.get(key)
         if rays is None:
             rays = self._rays[key] = _Rays(frame.intrinsics, self.mount, dec)
             self.costmap.set_view(rays.hfov, self.mount.yaw, origin=(self.mount.x, self.mount.y))
+        return rays
+
+    def _depth(self, frame: DepthFrame, rays: _Rays) -> np.ndarray:
+        dec = rays.decimation
         z = frame.data[::dec, ::dec].reshape(-1).astype(np.float32)
         if frame.is_raw:
             z *= np.float32(frame.depth_scale)
+        return z
+
+    def points(self, frame: DepthFrame) -> np.ndarray:
+        """N x 3 points in F_R from the (decimated) valid pixels of `frame`."""
+        rays = self._rays_for(frame)
+        z = self._depth(frame, rays)
         with np.errstate(invalid="ignore"):
             ok = (z >= MIN_DEPTH) & (z <= self.cfg.costmap.max_range)  # NaN compares False
-        return rays.rays[ok] * z[ok, None] + rays.origin
+        o = rays.origin
+        return np.stack([rays.x[ok] * z[ok] + o[0], rays.y[ok] * z[ok] + o[1],
+                         rays.z[ok] * z[ok] + o[2]], axis=1)
+
+    def obstacle_cells(self, frame: DepthFrame) -> tuple[np.ndarray, int]:
+        """This frame's occupied cells, and how many points made them: the Z pass-through
+        runs on heights alone, so x and y are computed only for points that pass it."""
+        rays = self._rays_for(frame)
+        z = self._depth(frame, rays)
+        cfg, o = self.cfg.costmap, rays.origin
+        h = rays.z * z + o[2]
+        with np.errstate(invalid="ignore"):
+            keep = ((z >= MIN_DEPTH) & (z <= cfg.max_range) & (h > cfg.ground_tolerance)
+                    & (h < cfg.clearance_height))
+        zk = z[keep]
+        x = rays.x[keep] * zk + o[0]
+        y = rays.y[keep] * zk + o[1]
+        return self.costmap.project_xy(x, y), len(zk)
 
     def process(self, frame: DepthFrame, goal_xy, motion=(0.0, 0.0, 0.0)) -> RobotStep:
         """Update the map with `frame`, plan toward `goal_xy` (F_R) and step the admittance.
@@ -109,21 +136,23 @@ class RobotBranch:
         except (TypeError, ValueError) as exc:
             self.counters["bad_odometry"] += 1
             return self._stop(frame.stamp, f"bad odometry: {exc}")
-        pts = self.points(frame)
-        self.costmap.update(pts, frame.stamp, dt)
+        seen, n_points = self.obstacle_cells(frame)
+        self.costmap.update_seen(seen, frame.stamp, dt)
         plan = self.planner.plan(self.costmap, goal_xy, frame.stamp)
+        return RobotStep(self.decide(plan, frame.stamp, dt), plan, n_points)
+
+    def decide(self, plan: ApfPlan, stamp: float, dt: float) -> VelocityCommand:
+        """The command for a plan: the admittance's output, an active zero when the goal is
+        impossible (unreachable, invalid), an inactive zero once arrived."""
         if plan.mode in ("invalid_goal", "unreachable"):
             self.counters[plan.mode] += 1
             self.admittance.reset()
-            return RobotStep(VelocityCommand(frame.stamp, "apf", Twist(), True,
-                                             f"{plan.mode}: {plan.detail}"), plan, len(pts))
-        twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
-        active = plan.mode != "arrived"
-        if not active:
+            return VelocityCommand(stamp, "apf", Twist(), True, f"{plan.mode}: {plan.detail}")
+        if plan.mode == "arrived":
             self.admittance.reset()
-            twist = Twist()
-        return RobotStep(VelocityCommand(frame.stamp, "apf", twist, active, plan.mode),
-                         plan, len(pts))
+            return VelocityCommand(stamp, "apf", Twist(), False, plan.mode)
+        twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
+        return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
     def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
         """The phone's hazards, moved from the user frame into F_R with the user's estimated

@@ -43,11 +43,13 @@ def _graph(cost: np.ndarray, passable: np.ndarray, penalty: float, extra):
 
 
 def path_toward(cost: np.ndarray, start: tuple[int, int], goal_ij: tuple[float, float],
-                penalty: float = 4.0, extra: np.ndarray | None = None
-                ) -> list[tuple[int, int]]:
+                penalty: float = 4.0, extra: np.ndarray | None = None,
+                end_max_cost: int = 128) -> list[tuple[int, int]]:
     """Cells from `start` to the reachable cell nearest `goal_ij` (a fractional cell position,
     possibly off the grid), shortest under the cost-weighted metric. One Dijkstra from the
-    start; `[start]` alone when no reachable cell is nearer the goal than the start.
+    start; `[start]` alone when no reachable cell is nearer the goal than the start. The end
+    cell is one with cost below `end_max_cost` when there is one: a path should not end
+    against a wall, where the robot would arrive with its momentum.
 
     `extra` adds a per-cell weight (e.g. to keep a search on one side).
     """
@@ -65,6 +67,9 @@ def path_toward(cost: np.ndarray, start: tuple[int, int], goal_ij: tuple[float, 
     start_idx = si * ny + sj
     dist, pred = dijkstra(graph, directed=False, indices=start_idx, return_predecessors=True)
     reachable = np.flatnonzero(np.isfinite(dist))
+    roomy = reachable[cost.reshape(-1)[reachable] < end_max_cost]
+    if len(roomy):
+        reachable = np.union1d(roomy, [start_idx])
     ii, jj = np.divmod(reachable, ny)
     gap = np.hypot(ii - goal_ij[0], jj - goal_ij[1])
     best = np.flatnonzero(gap <= gap.min() + 1e-9)

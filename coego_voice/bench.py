@@ -5,6 +5,12 @@
 - `sentinel_vs_roi_copy`: `sentinel_ms` over the time to copy the ROI's bytes, same run.
 - `urgent_audio_ms`: a new hazard's frame in -> its cached warning audio handed to the sink.
 - `fresh_tts_ms`: a new 10-word sentence synthesized by pyttsx3/espeak-ng (median).
+- `robot_branch_ms`: an 848x480 z16 frame -> points, costmap, inflation, APF, admittance ->
+  v_APF (median, a box in the repulsion's reach); `robot_branch_escape_ms` the same while the
+  escape's search runs every frame (a wall dead ahead).
+- `human_branch_ms`: a 256x192 float32 phone frame + gravity -> hazard, zone, v_human (median,
+  a head-height lamp in the corridor).
+- `arbiter_us`: one arbiter decision (`tick`) with three live inputs (median, microseconds).
 
 Example:
     coego bench --json
@@ -19,14 +25,13 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 from coego_nav.depth import DepthFrame
 from coego_nav.geometry import CameraMount
 from coego_nav.raycast import K_D435, render, to_z16
 
 TARGETS = {"sentinel_ms": 0.3, "sentinel_vs_roi_copy": 4.0, "urgent_audio_ms": 30.0,
-           "fresh_tts_ms": 100.0}
+           "fresh_tts_ms": 100.0, "robot_branch_ms": 4.0, "human_branch_ms": 0.5,
+           "arbiter_us": 20.0}
 
 
 def bench_sentinel(repeat: int = 1000) -> dict:
@@ -87,11 +92,60 @@ def bench_speech(tts_kind: str = "pyttsx3", repeat: int = 10) -> dict:
     return {"urgent_audio_ms": statistics.median(urgent), "fresh_tts_ms": statistics.median(fresh)}
 
 
-UNITS = {"sentinel_vs_roi_copy": "x"}
+def bench_nav(repeat: int = 300) -> dict:
+    from coego_nav.arbiter import Arbiter
+    from coego_nav.config import NavConfig
+    from coego_nav.messages import Twist, VelocityCommand
+    from coego_nav.reactive import K_PHONE, PhoneBranch
+    from coego_nav.robot_branch import RobotBranch
+
+    cfg = NavConfig()
+    mount = CameraMount(height=0.4, pitch=math.radians(10))
+    # a box ahead and to the left, inside the repulsion's reach, the goal nearing as if the
+    # robot walked toward it: the field's ordinary path
+    z = to_z16(render(K_D435, mount, [((0.6, 0.3, 0.0), (1.2, 0.8, 0.8))]))
+    frames = iter([DepthFrame.from_array(z, K_D435, i / 30) for i in range(repeat)])
+    robot, goals = RobotBranch(cfg, mount), iter(range(repeat))
+    robot_ms = _median_ms(lambda: robot.process(next(frames), (12.0 - next(goals) * 0.02, 0.0)),
+                          repeat)
+    assert robot.planner.escapes == 0, "the robot-branch figure must time the plain field"
+    # a wall dead ahead: the escape's short-horizon search runs every frame
+    wall = to_z16(render(K_D435, mount, [((0.55, -0.6, 0.0), (0.7, 0.6, 0.8))]))
+    frames = iter([DepthFrame.from_array(wall, K_D435, i / 30) for i in range(repeat)])
+    robot = RobotBranch(cfg, mount)
+    escape_ms = _median_ms(lambda: robot.process(next(frames), (3.0, 0.0)), repeat)
+    phone = PhoneBranch(cfg)
+    lamp = ((1.2, -0.3, 1.45), (1.5, 0.3, 1.7))
+    pz = render(K_PHONE, CameraMount(height=cfg.user.chest_height), [lamp], max_range=4.0)
+    pframes = iter([DepthFrame.from_array(pz, K_PHONE, i / 60) for i in range(repeat)])
+    human_ms = _median_ms(lambda: phone.process(next(pframes), (0.0, 9.81, 0.0), 1.0), repeat)
+    arb = Arbiter(cfg.arbiter)
+    ticks = []
+    for i in range(10 * repeat):  # submits are the inputs' cost; the decision is the tick
+        t = i * 0.02
+        for source in ("apf", "teleop", "phone"):
+            arb.submit(VelocityCommand(t, source, Twist(0.5, 0.0, 0.1), source != "teleop"), t)
+        t0 = time.perf_counter()
+        arb.tick(t)
+        ticks.append(time.perf_counter() - t0)
+    return {"robot_branch_ms": robot_ms, "robot_branch_escape_ms": escape_ms,
+            "human_branch_ms": human_ms, "arbiter_us": statistics.median(ticks) * 1e6}
+
+
+def _median_ms(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us"}
 
 
 def run(tts_kind: str = "pyttsx3") -> dict:
-    figures = {**bench_sentinel(), **bench_speech(tts_kind)}
+    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind)}
     out = {}
     for name, value in figures.items():
         entry = {"value": round(value, 4), "unit": UNITS.get(name, "ms")}

@@ -98,8 +98,46 @@ class SimClock:
         return self.now
 
 
+class NavRunner:
+    """The robot branch and the arbiter on replayed frames: with no robot to drive, the
+    commands they would send are recorded (the camera does not move, so neither does the map).
+    """
+
+    def __init__(self, config, stills: bool = False):
+        from coego_nav.arbiter import Arbiter
+        from coego_nav.robot_branch import RobotBranch
+
+        self.config = config
+        self.stills = stills  # the camera cannot move: no-progress is not a local minimum
+        self.branch = RobotBranch(config.nav, config.mount.to_mount())
+        self.arbiter = Arbiter(config.nav.arbiter)
+        self.goal = (config.nav.goal_x, config.nav.goal_y)
+
+    def step(self, depth, intrinsics: Intrinsics, t: float) -> dict:
+        from coego_nav.depth import DepthFrame, DepthFrameError
+
+        if self.stills:
+            self.branch.planner.hold_progress()
+        try:
+            step = self.branch.process(DepthFrame.from_array(depth, intrinsics, t), self.goal)
+            self.arbiter.submit(step.command, t)
+            mode, reason = step.plan.mode, step.command.reason
+        except DepthFrameError as exc:  # no command this frame: the arbiter times it out
+            mode, reason = "bad_frame", str(exc)
+        out = self.arbiter.tick(t)
+        return {"t": round(t, 4), "event": "command", "source": out.selected,
+                "braking": out.braking, "mode": mode, "reason": reason, **out.twist.to_json()}
+
+    def reset(self) -> None:
+        from coego_nav.arbiter import Arbiter
+
+        self.branch.reset()
+        self.arbiter = Arbiter(self.config.nav.arbiter)
+
+
 def run_replay(source: FolderReplaySource, loop, clock: SimClock, fps: float = 10.0,
-               stills: bool = False, hold: int | None = None, still_period: float = 10.0):
+               stills: bool = False, hold: int | None = None, still_period: float = 10.0,
+               nav: NavRunner | None = None):
     """Feed the folder through `loop`; returns {image name: records}.
 
     `stills`: the images are separate scenes, not a video: each is held for `hold` frames
@@ -127,9 +165,14 @@ def run_replay(source: FolderReplaySource, loop, clock: SimClock, fps: float = 1
                 for r in loop.step_array(item.depth, source.intrinsics, t):
                     r["image"] = item.name
                     records.append(r)
+                if nav is not None:
+                    records.append({**nav.step(item.depth, source.intrinsics, t),
+                                    "image": item.name})
             t += 1.0 / fps
         if stills:
             records += loop.end_scene(t)
+            if nav is not None:
+                nav.reset()
         per_image[item.name] = records
     return per_image
 
@@ -174,6 +217,8 @@ def add_loop_arguments(parser: argparse.ArgumentParser, default_out: str) -> Non
     parser.add_argument("--sink", choices=["wav", "auto", "sounddevice", "null"], default="wav",
                         help="where speech goes (default: WAV files under OUT/audio)")
     parser.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
+    parser.add_argument("--no-nav", dest="nav", action="store_false",
+                        help="do not run the robot branch and arbiter on the frames")
 
 
 def summarize(per_image: dict[str, list[dict]], loop) -> str:
@@ -184,6 +229,11 @@ def summarize(per_image: dict[str, list[dict]], loop) -> str:
         where = (f"{triggers[0]['distance_m']:.2f} m {triggers[0]['side']}"
                  if triggers else "no trigger")
         lines.append(f"  {name}: {where:18s} {' | '.join(spoken)}")
+        commands = [r for r in records if r["event"] == "command"]
+        if commands:
+            c = commands[-1]
+            lines.append(f"  {'':6s}  robot would send vx {c['vx']:+.2f} m/s, vy {c['vy']:+.2f}, "
+                         f"wz {c['wz']:+.2f} rad/s  ({c['source']}, {c['mode']})")
     c = loop.counters
     lines.append(f"frames {c['frames']}, bad {c['bad_frames']}, spoken {c['spoken']} "
                  f"({c['words']} words), dropped {c['dropped']}, TTS failures "
@@ -232,7 +282,9 @@ def run_and_report(command: str, args, folder: Path, intrinsics: Path | None = N
         print(f"{command}: {exc}", file=sys.stderr)
         return 2
     try:
-        per_image = run_replay(source, loop, clock, getattr(args, "fps", 10.0), stills, hold)
+        nav = NavRunner(loop.config, stills) if getattr(args, "nav", True) else None
+        per_image = run_replay(source, loop, clock, getattr(args, "fps", 10.0), stills, hold,
+                               nav=nav)
     finally:
         loop.close()
     path = write_events(args.out, per_image)

@@ -8,10 +8,9 @@ import math
 
 import numpy as np
 
-from coego_nav.admittance import Admittance
-from coego_nav.apf import ApfPlanner
 from coego_nav.config import NavConfig
-from coego_nav.costmap import Costmap
+from coego_nav.geometry import CameraMount
+from coego_nav.robot_branch import RobotBranch
 
 
 def box_points(lo, hi, spacing=0.025) -> np.ndarray:
@@ -37,13 +36,10 @@ def clearance(pose, boxes) -> float:
 
 def drive(boxes, goal, cfg: NavConfig | None = None, start=(0.0, 0.0, 0.0), dt=0.05,
           max_time=60.0):
-    """Run costmap + APF + admittance until the goal is reached or time runs out.
-
-    Returns (reached, time, min clearance, trace of poses, planner)."""
-    cfg = cfg or NavConfig()
-    grid = Costmap(cfg.costmap)
-    planner = ApfPlanner(cfg.apf, cfg.costmap.inscribed_radius)
-    ctl = Admittance(cfg.admittance)
+    """Run the robot branch's costmap, APF and command logic until the goal is reached or
+    time runs out. Returns (reached, time, min clearance, trace of poses, planner)."""
+    branch = RobotBranch(cfg or NavConfig(), CameraMount(height=0.4))
+    grid, planner = branch.costmap, branch.planner
     world = np.concatenate([box_points(*b) for b in boxes]) if boxes else np.zeros((0, 2))
     x, y, yaw = start
     trace, min_clear = [], math.inf
@@ -58,7 +54,7 @@ def drive(boxes, goal, cfg: NavConfig | None = None, start=(0.0, 0.0, 0.0), dt=0
         plan = planner.plan(grid, (c * gx + s * gy, -s * gx + c * gy), t)
         if plan.mode == "arrived":
             return True, t, min_clear, np.array(trace), planner
-        cmd = ctl.step(plan.force, dt)
+        cmd = branch.decide(plan, t, dt).twist
         x += (c * cmd.vx - s * cmd.vy) * dt
         y += (s * cmd.vx + c * cmd.vy) * dt
         yaw += cmd.wz * dt
