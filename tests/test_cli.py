@@ -36,6 +36,10 @@ def test_demo_runs_on_embedded_defaults(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "geometric describer" in out  # no weights here: said in one line
     assert (tmp_path / "events.jsonl").stat().st_size > 0
+    assert out.count("robot would send vx") == 10  # the nav branch ran on every scene
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").open()]
+    commands = [e for e in events if e["event"] == "command"]
+    assert commands and all({"vx", "vy", "wz", "source", "mode"} <= c.keys() for c in commands)
 
 
 def test_replay_errors_are_clear(tmp_path, capsys):
@@ -82,7 +86,8 @@ def test_models_list_shows_absent_weights(capsys, monkeypatch, tmp_path):
 def test_bench_json_has_the_figures(capsys):
     assert bench.main(["--json", "--tts", "fake"]) == 0
     figures = json.loads(capsys.readouterr().out)
-    for name in ("sentinel_ms", "sentinel_vs_roi_copy", "urgent_audio_ms", "fresh_tts_ms"):
+    for name in ("sentinel_ms", "sentinel_vs_roi_copy", "urgent_audio_ms", "fresh_tts_ms",
+                 "robot_branch_ms", "human_branch_ms", "arbiter_us"):
         assert figures[name]["value"] > 0 and figures[name]["unit"]
         assert "target" in figures[name]
 
@@ -92,5 +97,7 @@ def test_core_imports_stay_light():
     import sys
 
     code = ("import coego_voice, coego_nav, coego_voice.loop, coego_voice.narrator, sys; "
-            "assert 'torch' not in sys.modules and 'transformers' not in sys.modules")
+            "import coego_voice.guide, coego_nav.apf, coego_nav.arbiter, coego_nav.reactive; "
+            "assert 'torch' not in sys.modules and 'transformers' not in sys.modules; "
+            "assert 'scipy' not in sys.modules  # only the escape search needs it")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -169,3 +169,15 @@ def test_robot_branch_bad_inputs_stop_safely():
     assert nan_goal.command.braking and nan_goal.plan.mode == "invalid_goal"
     with pytest.raises(Exception, match="DepthFrame"):
         branch.process(np.zeros((480, 848)), (3.0, 0.0))
+
+
+def test_nav_sections_of_the_voice_config_file(tmp_path):
+    from coego_voice.config import load_config
+
+    path = tmp_path / "coego.toml"
+    path.write_text("[nav.costmap]\nresolution = 0.1\n[nav.user]\nheight = 1.9\n")
+    cfg = load_config(path)
+    assert cfg.nav.costmap.cells == (40, 40) and cfg.nav.user.height == 1.9
+    path.write_text("[nav.costmap]\ninflation_radius = 0.1\n")
+    with pytest.raises(ConfigError, match="inflation_radius"):
+        load_config(path)
