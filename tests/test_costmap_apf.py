@@ -181,3 +181,19 @@ def test_nav_sections_of_the_voice_config_file(tmp_path):
     path.write_text("[nav.costmap]\ninflation_radius = 0.1\n")
     with pytest.raises(ConfigError, match="inflation_radius"):
         load_config(path)
+
+
+def test_phone_hazards_become_a_human_height_layer_in_the_robot_frame():
+    from coego_nav.messages import HumanHazard
+
+    cfg = NavConfig()
+    branch = RobotBranch(cfg, CameraMount(height=0.4))
+    lamp = HumanHazard(0.0, 1.2, 0.0, 1.5, "head", math.inf, (1.2, 0.0, 1.5), 200)
+    branch.add_human_hazards([lamp])
+    x, y = cfg.user.offset_x + 1.2, cfg.user.offset_y  # where the user will meet it, in F_R
+    grid = branch.costmap
+    assert grid.cost_at(x, y) == LETHAL
+    assert grid.cost_at(x, y + cfg.costmap.human_half_width - 0.06) == INSCRIBED
+    assert grid.human_cost.max() == LETHAL and grid.obstacles.sum() == 0  # its own layer
+    branch.add_human_hazards([])
+    assert grid.cost_at(x, y) == 0
