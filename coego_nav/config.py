@@ -109,6 +109,7 @@ class CostmapConfig:
     cost_scaling_factor: float = 3.0
     persistence_s: float = 3.0  # how long cells outside the camera's view are remembered
     human_half_width: float = 0.30  # inflation of the phone's human-height hazards
+    human_persistence_s: float = 6.0  # the robot's camera cannot clear them: they fade
 
     def __post_init__(self) -> None:
         positive("costmap", self, "size_x", "size_y", "resolution", "max_range",
@@ -126,8 +127,10 @@ class CostmapConfig:
                 "costmap.decimation", "must be an integer in [1, 16]")
         require(isinstance(self.min_points_per_cell, int) and self.min_points_per_cell >= 1,
                 "costmap.min_points_per_cell", "must be an integer >= 1")
-        require(finite(self.persistence_s) and self.persistence_s >= 0, "costmap.persistence_s",
-                "must be >= 0 s")
+        for name in ("persistence_s", "human_persistence_s"):
+            value = getattr(self, name)
+            require(finite(value) and value >= 0, f"costmap.{name}",
+                    f"must be >= 0 s, got {value!r}")
         require(finite(self.human_half_width) and self.human_half_width >= 0,
                 "costmap.human_half_width", "must be >= 0 m")
 
@@ -216,8 +219,8 @@ class UserConfig:
     chest_height: float = 1.30
     knee_ratio: float = 0.28  # knee height as a fraction of body height
     head_margin: float = 0.10  # above the head still counts
-    offset_x: float = -0.35  # where the user walks in F_R (behind and right of the robot)
-    offset_y: float = -0.45
+    offset_x: float = -0.9  # where the user walks in F_R: the harness, behind and to the right
+    offset_y: float = -0.3
 
     def __post_init__(self) -> None:
         require(finite(self.height) and 1.0 <= self.height <= 2.3, "user.height",

@@ -59,6 +59,7 @@ class Costmap:
         ys = self.y0 + (np.arange(self.ny) + 0.5) * res
         self.cell_x, self.cell_y = np.meshgrid(xs, ys, indexing="ij")  # (nx, ny) centres
         self._age = np.full((self.nx, self.ny), np.inf, np.float32)  # s since last marked
+        self._human_age = np.full((self.nx, self.ny), np.inf, np.float32)
         self._human = np.zeros((self.nx, self.ny), bool)
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
@@ -120,8 +121,10 @@ class Costmap:
         flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
         self._age = cv2.warpAffine(self._age, m, (self.ny, self.nx), flags=flags,
                                    borderMode=cv2.BORDER_CONSTANT, borderValue=float("inf"))
-        human = cv2.warpAffine(self._human.astype(np.uint8), m, (self.ny, self.nx), flags=flags)
-        self._human = human.astype(bool)
+        self._human_age = cv2.warpAffine(self._human_age, m, (self.ny, self.nx), flags=flags,
+                                         borderMode=cv2.BORDER_CONSTANT,
+                                         borderValue=float("inf"))
+        self._human = self._human_age <= self.cfg.human_persistence_s
 
     def update(self, points_base: np.ndarray, stamp: float | None = None,
                dt: float = 0.0) -> None:
@@ -138,24 +141,28 @@ class Costmap:
             self._age[self._visible] = np.inf
         self._age[seen] = 0.0
         self.obstacles = self._age <= self.cfg.persistence_s
+        self._human_age += np.float32(dt)
+        self._human = self._human_age <= self.cfg.human_persistence_s
         self.stamp = stamp
         self._inflate()
 
     def mark_human(self, points_base: np.ndarray) -> None:
-        """Replace the human-height layer with hazards reported by the phone (N x 2 or N x 3
-        in F_R); inflated by the user's half-width so the robot leads the *person* around."""
+        """Mark hazards reported by the phone (N x 2 or N x 3 in F_R) in the human-height
+        layer, inflated by the user's half-width so the robot leads the *person* around. The
+        robot's camera cannot clear them, so they fade after `human_persistence_s`."""
         pts = np.asarray(points_base, dtype=np.float64)
-        self._human[:] = False
         if pts.size:
             pts = pts.reshape(len(pts), -1)
             i, j = self.to_cell(pts[:, 0], pts[:, 1])
             ok = self.inside(i, j) & np.isfinite(pts[:, :2]).all(1)
-            self._human[i[ok], j[ok]] = True
+            self._human_age[i[ok], j[ok]] = 0.0
+        self._human = self._human_age <= self.cfg.human_persistence_s
         self._inflate()
 
     def clear(self) -> None:
         """Forget everything (a new scene, or the robot was carried)."""
         self._age[:] = np.inf
+        self._human_age[:] = np.inf
         self._human[:] = False
         self.obstacles[:] = False
         self._inflate()

@@ -195,5 +195,8 @@ def test_phone_hazards_become_a_human_height_layer_in_the_robot_frame():
     assert grid.cost_at(x, y) == LETHAL
     assert grid.cost_at(x, y + cfg.costmap.human_half_width - 0.06) == INSCRIBED
     assert grid.human_cost.max() == LETHAL and grid.obstacles.sum() == 0  # its own layer
-    branch.add_human_hazards([])
+    branch.add_human_hazards([])  # no new report: it stays (the robot cannot see it) ...
+    grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s / 2)
+    assert grid.cost_at(x, y) == LETHAL
+    grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s)  # ... then fades
     assert grid.cost_at(x, y) == 0
