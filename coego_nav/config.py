@@ -104,8 +104,8 @@ class CostmapConfig:
     max_range: float = 4.0
     decimation: int = 4
     min_points_per_cell: int = 1
-    inscribed_radius: float = 0.25
-    inflation_radius: float = 0.70
+    inscribed_radius: float = 0.30  # Go2: 0.70 x 0.31 m; half its length is what swings
+    inflation_radius: float = 0.75
     cost_scaling_factor: float = 3.0
     persistence_s: float = 3.0  # how long cells outside the camera's view are remembered
     human_half_width: float = 0.30  # inflation of the phone's human-height hazards
@@ -247,6 +247,7 @@ class ReactiveConfig:
     min_cluster_px: int = 30  # in decimated pixels
     percentile: float = 5.0
     stop_distance: float = 0.8
+    brake_hold_s: float = 1.0  # standing still this long with the hazard still there: turn away
     warning_distance: float = 1.6
     evade_speed: float = 0.3
     evade_turn_rate: float = 0.5
@@ -264,7 +265,7 @@ class ReactiveConfig:
         require(finite(self.percentile) and 0 <= self.percentile <= 50, "reactive.percentile",
                 "must be in [0, 50]")
         positive("reactive", self, "stop_distance", "evade_speed", "evade_turn_rate",
-                 "side_window")
+                 "side_window", "brake_hold_s")
         require(finite(self.warning_distance) and self.warning_distance > self.stop_distance,
                 "reactive.warning_distance",
                 f"must be > stop_distance ({self.stop_distance}), got {self.warning_distance}")

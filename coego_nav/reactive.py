@@ -8,8 +8,10 @@ from the floor). The body corridor runs from the knee to just above the head and
 the shoulders plus a margin; the floor is below the knee and never counts.
 
 Zones follow Nav2's collision monitor: a hazard inside `stop_distance` -> BRAKE (active,
-v = 0); inside `warning_distance` -> EVADE (active, slow, turning toward the freer side);
-otherwise the branch is inactive (it still speaks, so the arbiter knows it is alive).
+v = 0; after `brake_hold_s` still blocked, it turns the pair toward the freer side on the
+spot, since the robot cannot see what stops the user and would otherwise wait forever);
+inside `warning_distance` -> EVADE (active, slow, turning toward the freer side); otherwise
+the branch is inactive (it still speaks, so the arbiter knows it is alive).
 
 A hazard that rises out of the camera's view as the user nears it (the top of a doorway, a
 branch) is remembered and carried toward the user at the walking speed until the camera
@@ -107,6 +109,7 @@ class PhoneBranch:
         self.coverage_lost = False
         self._rays: dict[Intrinsics, np.ndarray] = {}
         self._memory: tuple[float, HumanHazard] | None = None
+        self._brake_since: float | None = None
         self._last_stamp: float | None = None
 
     def _rays_for(self, k: Intrinsics) -> np.ndarray:
@@ -235,13 +238,23 @@ class PhoneBranch:
     def _decide(self, stamp, hazard, body, x, y, pitch, remembered, events) -> PhoneResult:
         cfg = self.cfg.reactive
         if hazard is None or hazard.distance > cfg.warning_distance:
+            self._brake_since = None
             cmd = VelocityCommand(stamp, "phone", Twist(), False, "clear")
             return PhoneResult(cmd, INACTIVE, None, pitch, self.coverage_lost, False, events)
         where = f"{hazard.band} height, {hazard.side}"
         if hazard.distance <= cfg.stop_distance:
-            cmd = VelocityCommand(stamp, "phone", Twist(), True, f"brake: obstacle at {where}",
-                                  hazard)
+            if self._brake_since is None:
+                self._brake_since = stamp
+            if stamp - self._brake_since < cfg.brake_hold_s:
+                cmd = VelocityCommand(stamp, "phone", Twist(), True, f"brake: obstacle at {where}",
+                                      hazard)
+            else:  # stopped long enough: turn the pair away on the spot, never walk into it
+                turn = self._freer_side(body, x, y, hazard)
+                cmd = VelocityCommand(stamp, "phone", Twist(0.0, 0.0, turn * cfg.evade_turn_rate),
+                                      True, f"brake: turning away from obstacle at {where}",
+                                      hazard)
             return PhoneResult(cmd, BRAKE, hazard, pitch, self.coverage_lost, remembered, events)
+        self._brake_since = None
         turn = self._freer_side(body, x, y, hazard)
         twist = Twist(cfg.evade_speed, turn * cfg.evade_lateral_speed, turn * cfg.evade_turn_rate)
         cmd = VelocityCommand(stamp, "phone", twist, True, f"evade: obstacle at {where}", hazard)

@@ -155,10 +155,15 @@ class RobotBranch:
         return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
     def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
-        """The phone's hazards, moved from the user frame into F_R with the user's estimated
-        place beside the robot (`user.offset_x/y`, headings assumed aligned by the harness)."""
+        """The phone's hazards in the human-height layer of the costmap.
+
+        The hazard is found in the user frame, placed in F_R with the user's estimated place
+        beside the robot (`user.offset_x/y`; headings assumed aligned by the harness), then
+        moved across by the user's side offset: the user walks the robot's track shifted by
+        that offset, so keeping the robot off the shifted point keeps the *user* off the real
+        one."""
         u = self.cfg.user
-        pts = np.array([[u.offset_x + h.point_user[0], u.offset_y + h.point_user[1]]
+        pts = np.array([[u.offset_x + h.point_user[0], h.point_user[1]]
                         for h in hazards]).reshape(-1, 2)
         self.costmap.mark_human(pts)
 

@@ -346,6 +346,6 @@ def hallway(seed: int, length: float = HALL_LENGTH, width: float = HALL_WIDTH,
             yaw = -side * math.pi / 2
             solids.append(Box(kind, (x, y_mid, (z_wall + z_tip) / 2), (length_b, 0.08, 0.08),
                               yaw=yaw, tilt=tilt, name=name))
-    scene = Scene(solids, ceiling, (0.6, 0.0, 0.0), (length - 0.6, 0.0), f"hallway-{seed}",
+    scene = Scene(solids, ceiling, (1.2, 0.0, 0.0), (length - 0.6, 0.0), f"hallway-{seed}",
                   seed)
     return scene

@@ -1,0 +1,1 @@
+"""The simulated study: trials, conditions, metrics, plots and the `coego sim` command."""

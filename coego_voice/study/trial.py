@@ -1,0 +1,192 @@
+"""One simulated trial of the paper's hallway study, under one condition.
+
+Conditions:
+- `robot_only`: the robot's APF on its own camera (a plain robotic guide dog);
+- `coego`: plus the chest phone's override through the arbiter (the paper's system);
+- `coego_fused`: plus the phone's human-height hazards in the robot's costmap as their own
+  layer, so the robot plans around them instead of stop-and-go (ours).
+
+Time is simulated: the robot camera renders at 30 Hz, the phone at 60 Hz, the arbiter ticks
+at 50 Hz, the bodies move at 100 Hz; everything runs on one injected clock.
+
+Example:
+    >>> r = run_trial("robot_only", seed=0, max_time=5.0)
+    >>> r.condition, r.completed, r.sim_time_s
+    ('robot_only', False, 5.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
+from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
+from coego_nav.sim.render import Renderer
+from coego_nav.sim.scene import Scene, SceneError, hallway
+from coego_voice.config import VoiceConfig, load_config
+from coego_voice.guide import Guide
+from coego_voice.loop import VoiceLoop
+
+CONDITIONS = ("robot_only", "coego", "coego_fused")
+USER_HEIGHTS = (1.73, 1.90)  # the paper's participants, metres
+DT = 0.01
+GOAL_TOLERANCE = 0.4
+
+
+@dataclass
+class TrialResult:
+    """What one trial measured; `trace` and `spoken` feed the top-down plot."""
+
+    condition: str
+    seed: int
+    user_height: float
+    completed: bool
+    completion_s: float
+    sim_time_s: float
+    stopped_s: float
+    user_collisions: int
+    head_collisions: int
+    chest_collisions: int
+    robot_collisions: int
+    wall_contacts: int  # the user brushing a wall: reported, not counted as a collision
+    overrides: int
+    min_clearance_user: float
+    min_clearance_robot: float
+    messages: int
+    words: int
+    bends: int
+    collisions: list = field(default_factory=list)
+    trace: list = field(default_factory=list)  # (t, robot x, y, yaw, user x, y, source)
+    spoken: list = field(default_factory=list)  # (t, x, y, text)
+    scene: dict = field(default_factory=dict)
+
+    def row(self) -> dict:
+        """The flat figures, for CSV and JSON."""
+        return {k: v for k, v in asdict(self).items()
+                if k not in ("collisions", "trace", "spoken", "scene")}
+
+
+def trial_config(user_height: float, robot_height: float = 0.4) -> VoiceConfig:
+    """The voice + nav configuration of a trial: the user's own body, the robot's mount."""
+    return load_config(None, {"mount": {"height": robot_height, "pitch_deg": 0.0},
+                              "nav": {"user": {"height": user_height,
+                                               "chest_height": round(0.72 * user_height, 3)}}})
+
+
+def _pose_delta(a, b) -> tuple[float, float, float]:
+    """b's pose in a's frame: the robot's odometry between two frames."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return (c * dx + s * dy, -s * dx + c * dy, b[2] - a[2])
+
+
+def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene | None = None,
+              voice: VoiceLoop | None = None, bending: bool = True,
+              user_height: float | None = None, keep_trace: bool = True) -> TrialResult:
+    """Run one trial to completion (the robot at the goal) or `max_time`."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    rng = np.random.default_rng(10_000 + seed)
+    height = float(user_height if user_height is not None else rng.uniform(*USER_HEIGHTS))
+    scene = scene or hallway(seed)
+    scene.validate(user_height=height)
+    config = trial_config(height)
+    clock = _Clock()
+    if voice is None:
+        voice = VoiceLoop.for_tests(config, clock=clock)
+    else:
+        voice.clock = voice.narrator.clock = clock
+    guide = Guide(voice, clock, plan_around_human_hazards=condition == "coego_fused")
+    x0, y0, yaw0 = scene.start
+    robot = SimRobot(x0, y0, yaw0)
+    back, side = config.nav.user.offset_x, config.nav.user.offset_y
+    user = SimUser(x0 + back, y0 + side, yaw0, height, config.nav.user.shoulder_width,
+                   leash=(back, side))
+    user.bends = bending_episodes(rng, max_time) if bending else []
+    renderer = Renderer(scene)
+    robot_cam = MockCamera(scene, robot_camera_spec(config.mount.height, seed=seed), robot.pose,
+                           clock, renderer)
+    phone_cam = MockCamera(scene, phone_camera_spec(user.chest_height, seed=seed + 1), user.pose,
+                           clock, renderer)
+    _check_cameras(scene, robot_cam, phone_cam)
+    contacts = Contacts(scene)
+    use_phone = condition != "robot_only"
+    next_robot = next_phone = next_tick = 0.0
+    last_pose = robot.pose()
+    stopped = 0.0
+    trace, spoken_at = [], 0
+    spoken: list = []
+    done_at = None
+    twist = None
+    with robot_cam, phone_cam:
+        while clock.t < max_time - 1e-9:
+            t = clock.t
+            if t >= next_robot - 1e-9:
+                frame = robot_cam.read()
+                voice.push_color(frame.color)
+                pose = robot.pose()
+                goal = _pose_delta(pose, (*scene.goal, 0.0))[:2]
+                guide.robot_frame(frame.depth, goal, _pose_delta(last_pose, pose))
+                last_pose = pose
+                next_robot += 1.0 / robot_cam.spec.rate_hz
+                contacts.check(t, robot, user)
+                if keep_trace:
+                    trace.append((round(t, 3), robot.x, robot.y, robot.yaw, user.x, user.y,
+                                  guide.arbiter.selected))
+                for r in voice.records[spoken_at:]:
+                    if r["event"] == "speak":
+                        spoken.append((r["t"], robot.x, robot.y, r["text"]))
+                spoken_at = len(voice.records)
+            if use_phone and t >= next_phone - 1e-9:
+                frame = phone_cam.read()
+                guide.phone_frame(frame.depth, frame.gravity, user.speed)
+                next_phone += 1.0 / phone_cam.spec.rate_hz
+            if t >= next_tick - 1e-9:
+                twist = guide.tick(t).twist
+                next_tick += 1.0 / guide.arbiter.cfg.rate_hz
+            robot.step(twist, DT)
+            user.step(t, robot, DT)
+            clock.t = round(t + DT, 6)
+            if math.hypot(robot.x - scene.goal[0], robot.y - scene.goal[1]) < GOAL_TOLERANCE:
+                done_at = clock.t
+                break
+            if robot.speed < 0.05 and abs(robot.wz) < 0.05:
+                stopped += DT
+    users = [c for c in contacts.contacts if c.body == "user" and c.label != "wall"]
+    walls = [c for c in contacts.contacts if c.body == "user" and c.label == "wall"]
+    counters = voice.counters
+    overrides = guide.arbiter.counters.get("change:override", 0)
+    return TrialResult(
+        condition, seed, round(height, 3), done_at is not None,
+        round(done_at if done_at is not None else max_time, 2), round(clock.t, 2),
+        round(stopped, 2), len(users), sum(c.band == "head" for c in users),
+        sum(c.band == "torso" for c in users),
+        sum(c.body == "robot" for c in contacts.contacts), len(walls), overrides,
+        round(contacts.min_clearance["user"], 3), round(contacts.min_clearance["robot"], 3),
+        counters["spoken"], counters["words"], len([b for b in user.bends if b[0] < clock.t]),
+        [asdict(c) for c in contacts.contacts], trace, spoken, scene.to_dict())
+
+
+class _Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _check_cameras(scene: Scene, *cams: MockCamera) -> None:
+    """A camera inside a solid would render nonsense: refuse before the run."""
+    from coego_nav.sim.render import camera_pose
+    from coego_nav.sim.scene import contains
+
+    for cam in cams:
+        x, y, yaw, *_ = cam.pose()
+        origin = camera_pose(x, y, yaw, cam.spec.mount)[:3, 3]
+        for s in scene.solids:
+            if contains(s, origin[None, :], 0.02).any():
+                raise SceneError(f"the {cam.name} camera at ({origin[0]:.2f}, {origin[1]:.2f}, "
+                                 f"{origin[2]:.2f}) is inside {s.name or s.label}")
