@@ -9,8 +9,8 @@
   cancel), a U-shaped trap, a narrow passage where the robot stalls or oscillates. They are
   detected (net force small against the attraction, or too little progress over a window) and
   escaped by a short-horizon search (`coego_nav.search`): the attraction then pulls toward a
-  subgoal `escape_lookahead` metres along the shortest clear path, until the goal is in clear
-  line of sight and nearer than where the robot got stuck.
+  subgoal, the farthest point of the shortest clear path within `escape_lookahead` that is in
+  clear sight, until the goal itself is in clear line of sight again.
 
 Example:
     >>> from coego_nav.config import ApfConfig, CostmapConfig
@@ -35,7 +35,11 @@ from coego_nav.search import path_toward, segment_clear
 
 
 UNREACHABLE_WITHIN = 0.15  # m: the best reachable cell is this near, yet the goal is not
-
+MIN_ESCAPE_S = 1.0  # an escape lasts at least this long, so it does not flicker on and off
+REPLAN_S = 0.2  # the escape's search reruns at 5 Hz; the subgoal holds still in between
+SIGHT_KNOWN = 2.0  # m of the line to the goal that must be on the map to call it in sight
+SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell, or a
+# human-height hazard's core
 
 @dataclass(frozen=True)
 class ApfPlan:
@@ -97,12 +101,14 @@ class ApfPlanner:
         self._progress: deque[tuple[float, float]] = deque()
         self._escape: tuple[float, float] | None = None  # (since, goal distance when stuck)
         self._side = 0  # +1: the escape goes round the left of the goal line, -1: the right
+        self._sub: tuple[float, float, float] | None = None  # subgoal (odometry x, y), time
         self.escapes = 0
 
     def reset(self) -> None:
         self._progress.clear()
         self._escape = None
         self._side = 0
+        self._sub = None
 
     def hold_progress(self) -> None:
         """The robot is not moving on purpose (replayed stills, a brake): progress toward the
@@ -129,7 +135,8 @@ class ApfPlanner:
         f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
         f_att = attraction(goal, cfg)
         total = f_att + f_rep
-        if self._escape is None and self._stuck(total, f_att, dist, now):
+        if self._escape is None and (self._stuck(total, f_att, dist, now)
+                                     or self._line_blocked(grid, goal, dist)):
             self._escape = (now, dist)
             self.escapes += 1
         if self._escape is not None:
@@ -158,34 +165,26 @@ class ApfPlanner:
 
     def _escape_plan(self, grid: Costmap, goal: np.ndarray, dist: float, now: float) -> ApfPlan:
         cfg = self.cfg
-        since, stuck_dist = self._escape
+        since, _ = self._escape
         start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
         goal_ij = self._goal_cell(grid, goal)
-        in_sight = segment_clear(grid.cost, start, goal_ij)
-        if (in_sight and dist < stuck_dist - 0.05) or now - since > cfg.escape_timeout_s:
-            self._escape = None  # free again (or give the field another chance)
+        # in sight: clear of the robot's obstacles *and* of the human-height layer
+        in_sight = segment_clear(grid.cost, start, goal_ij, SIGHT_BELOW) and \
+            self._known_toward(grid, goal, dist) >= min(dist, SIGHT_KNOWN)
+        if (in_sight and now - since >= MIN_ESCAPE_S) or now - since > cfg.escape_timeout_s:
+            self._escape = None  # a clear line to the goal: the field alone will do
             self._side = 0
+            self._sub = None
             self._progress.clear()
             f_att = attraction(goal, cfg)
             f_rep = repulsion(grid.obstacle_points(), cfg, self.inscribed_radius)
             total = f_att + f_rep
             return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
                            tuple(map(float, f_rep)), "apf", dist, detail="escape ended")
-        extra = None
-        if self._side:  # stay on the side chosen first, or a symmetric trap makes it dither
-            across = goal[0] * grid.cell_y - goal[1] * grid.cell_x
-            extra = np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
-        path = path_toward(grid.cost, start, goal_ij, extra=extra)
-        res = grid.cfg.resolution
-        end = np.subtract(path[-1], start)
-        if float(np.hypot(*end)) * res <= UNREACHABLE_WITHIN:  # as near as the map allows
+        sub = self._subgoal(grid, goal, goal_ij, start, now)
+        if sub is None:
             return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "unreachable", dist,
                            detail="no clear path brings the goal nearer inside the local map")
-        steps = max(1, int(round(cfg.escape_lookahead / res)))
-        i, j = path[min(steps, len(path) - 1)]
-        sub = np.array([grid.x0 + (i + 0.5) * res, grid.y0 + (j + 0.5) * res])
-        if not self._side:
-            self._side = 1 if goal[0] * sub[1] - goal[1] * sub[0] >= 0 else -1
         f_att = attraction(sub, cfg)  # fades as the subgoal nears: no overshoot at a path end
         # The path keeps the robot's body clear. Of the repulsion, keep only the part across
         # the path (it centres the robot in a passage without pushing it back out), unless the
@@ -200,4 +199,60 @@ class ApfPlanner:
         total = f_att + f_rep
         return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
                        tuple(map(float, f_rep)), "escape", dist, (float(sub[0]), float(sub[1])),
-                       detail=f"following a searched path ({len(path)} cells)")
+                       detail="following a searched path")
+
+    def _line_blocked(self, grid: Costmap, goal: np.ndarray, dist: float) -> bool:
+        """The straight way to the goal crosses a human-height hazard within the map: the
+        field would walk the user into it, so the search takes over before, not after."""
+        if not grid.human_cost.any():
+            return False
+        start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
+        ahead = goal * min(1.0, SIGHT_KNOWN / max(dist, 1e-9))
+        far = self._goal_cell(grid, ahead)
+        i, j = start
+        human = grid.human_cost
+        return not segment_clear(human, (i, j), far, SIGHT_BELOW)
+
+    @staticmethod
+    def _known_toward(grid: Costmap, goal: np.ndarray, dist: float) -> float:
+        """How far (m) the straight line toward the goal stays on the local map: a clear line
+        means little if the map ends a metre behind the robot."""
+        d = goal / max(dist, 1e-9)
+        x1, y1 = grid.x0 + grid.nx * grid.cfg.resolution, grid.y0 + grid.ny * grid.cfg.resolution
+        limits = []
+        for comp, lo, hi in ((d[0], grid.x0, x1), (d[1], grid.y0, y1)):
+            if comp > 1e-9:
+                limits.append(hi / comp)
+            elif comp < -1e-9:
+                limits.append(lo / comp)
+        return min([dist] + limits)
+
+    def _subgoal(self, grid: Costmap, goal, goal_ij, start, now: float):
+        """The farthest point of the searched path, within `escape_lookahead`, that the robot
+        sees in a clear straight line. The search reruns every `REPLAN_S`; in between, the
+        subgoal is kept fixed in the odometry frame."""
+        px, py, yaw = grid.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        if self._sub is not None and now - self._sub[2] < REPLAN_S:
+            dx, dy = self._sub[0] - px, self._sub[1] - py
+            return np.array([c * dx + s * dy, -s * dx + c * dy])
+        extra = None
+        if self._side:  # stay on the side chosen first, or a symmetric trap makes it dither
+            across = goal[0] * grid.cell_y - goal[1] * grid.cell_x
+            extra = np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
+        path = path_toward(grid.cost, start, goal_ij, extra=extra)
+        res = grid.cfg.resolution
+        if float(np.hypot(*np.subtract(path[-1], start))) * res <= UNREACHABLE_WITHIN:
+            self._sub = None
+            return None
+        reach = path[:max(2, int(round(self.cfg.escape_lookahead / res)) + 1)]
+        pick = reach[1]
+        for cell in reach[:0:-2]:  # from the far end back: the first one in clear sight
+            if segment_clear(grid.cost, start, cell):
+                pick = cell
+                break
+        sub = np.array([grid.x0 + (pick[0] + 0.5) * res, grid.y0 + (pick[1] + 0.5) * res])
+        if not self._side:
+            self._side = 1 if goal[0] * sub[1] - goal[1] * sub[0] >= 0 else -1
+        self._sub = (px + c * sub[0] - s * sub[1], py + s * sub[0] + c * sub[1], now)
+        return sub

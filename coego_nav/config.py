@@ -104,12 +104,12 @@ class CostmapConfig:
     max_range: float = 4.0
     decimation: int = 4
     min_points_per_cell: int = 1
-    inscribed_radius: float = 0.30  # Go2: 0.70 x 0.31 m; half its length is what swings
-    inflation_radius: float = 0.75
+    inscribed_radius: float = 0.35  # Go2: 0.70 x 0.31 m; half its length is what swings
+    inflation_radius: float = 0.80
     cost_scaling_factor: float = 3.0
     persistence_s: float = 3.0  # how long cells outside the camera's view are remembered
     human_half_width: float = 0.30  # inflation of the phone's human-height hazards
-    human_persistence_s: float = 6.0  # the robot's camera cannot clear them: they fade
+    human_persistence_s: float = 4.0  # the robot's camera cannot clear them: they fade
 
     def __post_init__(self) -> None:
         positive("costmap", self, "size_x", "size_y", "resolution", "max_range",
@@ -160,7 +160,7 @@ class ApfConfig:
     stuck_force_ratio: float = 0.25  # |F| below this x |F_att|: a local minimum
     stuck_window_s: float = 2.0
     stuck_progress: float = 0.15  # m of progress toward the goal expected per window
-    escape_lookahead: float = 1.0  # m along the searched path to the escape subgoal
+    escape_lookahead: float = 1.5  # m along the searched path to look for the subgoal
     escape_timeout_s: float = 20.0
 
     def __post_init__(self) -> None:
@@ -250,10 +250,12 @@ class ReactiveConfig:
     brake_hold_s: float = 1.0  # standing still this long with the hazard still there: turn away
     warning_distance: float = 1.6
     evade_speed: float = 0.3
-    evade_turn_rate: float = 0.5
-    evade_lateral_speed: float = 0.1
+    evade_turn_rate: float = 0.15  # a slight turn ...
+    evade_lateral_speed: float = 0.25  # ... and a sidestep (a quadruped can): the pair shifts
     side_window: float = 1.2  # half-width (m) of the strip compared to pick the freer side
     coverage_speed_cap: float = 0.5  # speed factor while the phone cannot see head height
+    overhead_min_height: float = 1.05  # above chairs and low furniture, which the robot sees itself
+    overhead_range: float = 4.0  # how far ahead the phone feeds the human-height layer
 
     def __post_init__(self) -> None:
         require(isinstance(self.decimation, int) and 1 <= self.decimation <= 8,

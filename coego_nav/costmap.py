@@ -27,6 +27,7 @@ import numpy as np
 from coego_nav.config import CostmapConfig
 
 LETHAL, INSCRIBED = 254, 253
+HUMAN_MAX = 252  # the human-height layer's highest cost in the combined map
 
 
 def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
@@ -45,6 +46,40 @@ def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
     return np.clip(cost, 0, 254).astype(np.uint8), dist
 
 
+class _OdomMemory:
+    """When each cell of a fixed odometry-frame grid was last marked. Remembering in a fixed
+    frame, not by warping the rolling grid, keeps sub-cell motion from rounding away frame
+    after frame. The window re-centres (by whole cells) when the robot nears its edge."""
+
+    def __init__(self, resolution: float, cells: int = 512):
+        self.res = resolution
+        self.cells = cells
+        self.last = np.full((cells, cells), -np.inf, np.float64)
+        self.origin = np.array([-cells / 2 * resolution, -cells / 2 * resolution])
+
+    def index(self, ox, oy) -> tuple[np.ndarray, np.ndarray]:
+        i = np.clip(((np.asarray(ox) - self.origin[0]) / self.res).astype(np.int64), 0,
+                    self.cells - 1)
+        j = np.clip(((np.asarray(oy) - self.origin[1]) / self.res).astype(np.int64), 0,
+                    self.cells - 1)
+        return i, j
+
+    def follow(self, px: float, py: float, margin: float = 5.0) -> None:
+        centre = self.origin + self.cells * self.res / 2
+        half = self.cells * self.res / 2 - margin
+        if abs(px - centre[0]) <= half and abs(py - centre[1]) <= half:
+            return
+        shift = np.round((np.array([px, py]) - centre) / self.res).astype(int)
+        moved = np.full_like(self.last, -np.inf)
+        n = self.cells
+        si, sj = shift
+        src = (slice(max(0, si), min(n, n + si)), slice(max(0, sj), min(n, n + sj)))
+        dst = (slice(max(0, -si), min(n, n - si)), slice(max(0, -sj), min(n, n - sj)))
+        moved[dst] = self.last[src]
+        self.last = moved
+        self.origin = self.origin + shift * self.res
+
+
 class Costmap:
     """A rolling grid fixed to the robot. `update` replaces what the camera sees now and keeps,
     for `persistence_s`, what it saw before and no longer sees (shifted by the robot's motion)."""
@@ -58,8 +93,10 @@ class Costmap:
         xs = self.x0 + (np.arange(self.nx) + 0.5) * res
         ys = self.y0 + (np.arange(self.ny) + 0.5) * res
         self.cell_x, self.cell_y = np.meshgrid(xs, ys, indexing="ij")  # (nx, ny) centres
-        self._age = np.full((self.nx, self.ny), np.inf, np.float32)  # s since last marked
-        self._human_age = np.full((self.nx, self.ny), np.inf, np.float32)
+        self._seen = _OdomMemory(res)  # when each odometry-frame cell last held an obstacle
+        self._marked = _OdomMemory(res)  # ... and a human-height hazard
+        self.pose = (0.0, 0.0, 0.0)  # F_R in the odometry frame, from the `shift` calls
+        self._now = 0.0
         self._human = np.zeros((self.nx, self.ny), bool)
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
@@ -79,13 +116,17 @@ class Costmap:
         return (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
 
     def set_view(self, horizontal_fov: float, yaw: float = 0.0, max_range: float | None = None,
-                 origin=(0.0, 0.0)) -> None:
-        """The wedge of cells the camera sees, where a new frame replaces the memory."""
+                 origin=(0.0, 0.0), min_range: float = 0.0) -> None:
+        """The wedge of cells the camera sees, where a new frame replaces the memory. Nearer
+        than `min_range` (below the lower edge of the view, inside the sensor's minimum
+        range) seeing nothing proves nothing: those cells keep their memory."""
         r = self.cfg.max_range if max_range is None else max_range
         dx, dy = self.cell_x - origin[0], self.cell_y - origin[1]
         bearing = np.arctan2(dy, dx) - yaw
         bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
-        self._visible = (np.abs(bearing) <= horizontal_fov / 2) & (np.hypot(dx, dy) <= r)
+        dist = np.hypot(dx, dy)
+        self._visible = (np.abs(bearing) <= horizontal_fov / 2) & (dist <= r) & \
+            (dist >= min_range)
 
     # -- updates ------------------------------------------------------------------------------
     def project(self, points: np.ndarray) -> np.ndarray:
@@ -104,65 +145,64 @@ class Costmap:
         return (counts >= self.cfg.min_points_per_cell).reshape(self.nx, self.ny)
 
     def shift(self, dx: float, dy: float, dyaw: float) -> None:
-        """The robot moved by (dx, dy, dyaw) in its previous frame: move the memory with it."""
+        """The robot moved by (dx, dy, dyaw) in its previous frame: the grid moves with it."""
         if not all(math.isfinite(v) for v in (dx, dy, dyaw)):
             raise ValueError(f"odometry must be finite, got {(dx, dy, dyaw)}")
-        if dx == dy == dyaw == 0:
-            return
-        res = self.cfg.resolution
-        c, s = math.cos(dyaw), math.sin(dyaw)
-        # new cell centre -> old F_R point -> old cell: p_old = R p_new + t
-        # in (row=x, col=y) index space, the affine map for cv2.warpAffine's inverse mapping
-        a = np.array([[c, -s], [s, c]])
-        off_new = np.array([self.x0, self.y0]) + 0.5 * res
-        t_idx = (a @ off_new + np.array([dx, dy]) - off_new) / res
-        # warpAffine works in (col, row) = (y, x) order
-        m = np.array([[a[1, 1], a[1, 0], t_idx[1]], [a[0, 1], a[0, 0], t_idx[0]]])
-        flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-        self._age = cv2.warpAffine(self._age, m, (self.ny, self.nx), flags=flags,
-                                   borderMode=cv2.BORDER_CONSTANT, borderValue=float("inf"))
-        self._human_age = cv2.warpAffine(self._human_age, m, (self.ny, self.nx), flags=flags,
-                                         borderMode=cv2.BORDER_CONSTANT,
-                                         borderValue=float("inf"))
-        self._human = self._human_age <= self.cfg.human_persistence_s
+        px, py, yaw = self.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        self.pose = (px + c * dx - s * dy, py + s * dx + c * dy, yaw + dyaw)
+
+    def _odom_cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """Odometry-frame coordinates of every cell centre of the rolling grid."""
+        px, py, yaw = self.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        return px + c * self.cell_x - s * self.cell_y, py + s * self.cell_x + c * self.cell_y
 
     def update(self, points_base: np.ndarray, stamp: float | None = None,
                dt: float = 0.0) -> None:
         """Mark this frame's points (N x 3 in F_R); cells in view are replaced, cells out of
-        view age by `dt` and are forgotten after `persistence_s`."""
+        view are remembered for `persistence_s` (in the odometry frame, so they stay put)."""
         self.update_seen(self.project(points_base), stamp, dt)
 
     def update_seen(self, seen: np.ndarray, stamp: float | None = None, dt: float = 0.0) -> None:
         """`update` with this frame's occupied cells already projected (see `project_xy`)."""
-        self._age += np.float32(dt)
-        if self._visible is None:
-            self._age[:] = np.inf  # no view wedge known: the frame is the whole truth
-        else:
-            self._age[self._visible] = np.inf
-        self._age[seen] = 0.0
-        self.obstacles = self._age <= self.cfg.persistence_s
-        self._human_age += np.float32(dt)
-        self._human = self._human_age <= self.cfg.human_persistence_s
+        self._now += float(dt)
+        ox, oy = self._odom_cells()
+        self._seen.follow(self.pose[0], self.pose[1])
+        self._marked.follow(self.pose[0], self.pose[1])
+        idx = self._seen.index(ox, oy)
+        view = np.ones_like(seen) if self._visible is None else self._visible
+        self._seen.last[idx[0][view], idx[1][view]] = -np.inf  # in view: forget, then see
+        self._seen.last[idx[0][seen], idx[1][seen]] = self._now
+        self.obstacles = self._now - self._seen.last[idx] <= self.cfg.persistence_s
+        self._human = self._now - self._marked.last[self._marked.index(ox, oy)] \
+            <= self.cfg.human_persistence_s
         self.stamp = stamp
         self._inflate()
 
-    def mark_human(self, points_base: np.ndarray) -> None:
+    def mark_human(self, points_base: np.ndarray, inflate: bool = True) -> None:
         """Mark hazards reported by the phone (N x 2 or N x 3 in F_R) in the human-height
         layer, inflated by the user's half-width so the robot leads the *person* around. The
-        robot's camera cannot clear them, so they fade after `human_persistence_s`."""
+        robot's camera cannot clear them, so they fade after `human_persistence_s`. With
+        `inflate=False` the costs wait for the next `update` (marks may come at 60 Hz)."""
         pts = np.asarray(points_base, dtype=np.float64)
         if pts.size:
             pts = pts.reshape(len(pts), -1)
-            i, j = self.to_cell(pts[:, 0], pts[:, 1])
-            ok = self.inside(i, j) & np.isfinite(pts[:, :2]).all(1)
-            self._human_age[i[ok], j[ok]] = 0.0
-        self._human = self._human_age <= self.cfg.human_persistence_s
-        self._inflate()
+            pts = pts[np.isfinite(pts[:, :2]).all(1)]
+            px, py, yaw = self.pose
+            c, s = math.cos(yaw), math.sin(yaw)
+            ox, oy = px + c * pts[:, 0] - s * pts[:, 1], py + s * pts[:, 0] + c * pts[:, 1]
+            self._marked.last[self._marked.index(ox, oy)] = self._now
+        ox, oy = self._odom_cells()
+        self._human = self._now - self._marked.last[self._marked.index(ox, oy)] \
+            <= self.cfg.human_persistence_s
+        if inflate:
+            self._inflate()
 
     def clear(self) -> None:
         """Forget everything (a new scene, or the robot was carried)."""
-        self._age[:] = np.inf
-        self._human_age[:] = np.inf
+        self._seen.last[:] = -np.inf
+        self._marked.last[:] = -np.inf
         self._human[:] = False
         self.obstacles[:] = False
         self._inflate()
@@ -173,9 +213,12 @@ class Costmap:
                                            cfg.inflation_radius, cfg.cost_scaling_factor)
         if self._human.any():
             r = cfg.human_half_width
-            self.human_cost, hdist = inflate(self._human, cfg.resolution, r,
-                                             max(r, cfg.inflation_radius), cfg.cost_scaling_factor)
-            self.cost = np.maximum(self.cost, self.human_cost)
+            self.human_cost, hdist = inflate(self._human, cfg.resolution, r, r + 0.25,
+                                             cfg.cost_scaling_factor)
+            # Soft: at most 252, never lethal for the robot, which fits under a lamp and may
+            # already stand beneath a branch when the phone, 0.9 m behind, first sees it. The
+            # search pays up to five times the length to cross it, so it goes round.
+            self.cost = np.maximum(self.cost, np.minimum(self.human_cost, HUMAN_MAX))
             self.distance = np.minimum(self.distance, hdist)
         else:
             self.human_cost = np.zeros_like(self.cost)
@@ -192,6 +235,7 @@ class Costmap:
         return float(self.distance[i, j]) if self.inside(i, j) else math.inf
 
     def obstacle_points(self) -> np.ndarray:
-        """(N, 2) F_R centres of every lethal cell, both layers."""
-        mask = self.obstacles | self._human
+        """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into; the
+        human-height layer steers the search, it does not push the robot)."""
+        mask = self.obstacles
         return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)

@@ -8,9 +8,10 @@ from the floor). The body corridor runs from the knee to just above the head and
 the shoulders plus a margin; the floor is below the knee and never counts.
 
 Zones follow Nav2's collision monitor: a hazard inside `stop_distance` -> BRAKE (active,
-v = 0; after `brake_hold_s` still blocked, it turns the pair toward the freer side on the
-spot, since the robot cannot see what stops the user and would otherwise wait forever);
-inside `warning_distance` -> EVADE (active, slow, turning toward the freer side); otherwise
+v = 0; after `brake_hold_s` still blocked, it steps the pair toward the freer side, since
+the robot cannot see what stops the user and would otherwise wait forever); inside
+`warning_distance` -> EVADE (active, slow, sidestepping and turning a little toward the
+freer side); otherwise
 the branch is inactive (it still speaks, so the arbiter knows it is alive).
 
 A hazard that rises out of the camera's view as the user nears it (the top of a doorway, a
@@ -33,6 +34,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -52,6 +54,8 @@ K_PHONE = Intrinsics(212.0, 212.0, 127.5, 95.5, 256, 192)
 
 BRAKE, EVADE, INACTIVE = "brake", "evade", "inactive"
 NEAR_FACE_DEPTH = 0.15  # m behind the nearest point that still counts as the hazard's face
+OVERHEAD_STRIDE = 3  # every third such point is plenty at 5 cm cells
+MEMORY_S = 3.0  # longest a hazard that rose out of view is carried without being seen again
 
 
 class GravityError(ValueError):
@@ -96,6 +100,10 @@ class PhoneResult:
     coverage_lost: bool
     remembered: bool = False
     events: list = field(default_factory=list)
+    # (N, 2) user-frame x, y of what the phone sees in a widened body corridor, above the
+    # robot's clearance and below the user's head, out to `overhead_range`: the costmap's
+    # human-height layer (the corridor keeps walls beside the user out of it)
+    overhead_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
 
 
 class PhoneBranch:
@@ -157,6 +165,10 @@ class PhoneBranch:
         corridor = body & (x > 0) & (np.abs(y) <= user.half_width) & (x <= cfg.warning_distance)
         pitch = math.degrees(math.asin(max(-1.0, min(1.0, float(rot[2, 2])))))
         events = self._coverage(frame, rot, pitch)
+        # everything at body height the robot's camera passes under, for the costmap layer
+        high = valid & (h > cfg.overhead_min_height) & (h <= user.height + user.head_margin) \
+            & (x > 0) & (x <= cfg.overhead_range) & (np.abs(y) <= user.half_width + 0.2)
+        overhead = np.stack([x[high][::OVERHEAD_STRIDE], y[high][::OVERHEAD_STRIDE]], 1)
         hazard = self._nearest(frame.stamp, corridor, x, y, h, speed)
         remembered = False
         if hazard is None:
@@ -164,7 +176,8 @@ class PhoneBranch:
             remembered = hazard is not None
         else:
             self._memory = (frame.stamp, hazard)
-        return self._decide(frame.stamp, hazard, body, x, y, pitch, remembered, events)
+        result = self._decide(frame.stamp, hazard, body, x, y, pitch, remembered, events)
+        return dataclasses.replace(result, overhead_xy=overhead)
 
     def _nearest(self, stamp, corridor, x, y, h, speed) -> HumanHazard | None:
         cfg = self.cfg.reactive
@@ -207,17 +220,23 @@ class PhoneBranch:
         seen_at, old = self._memory
         px = old.point_user[0] - speed * max(0.0, dt)
         py, pz = old.point_user[1], old.point_user[2]
-        if px <= 0.0 or frame.stamp - seen_at > 10.0:
+        if px <= 0.0 or frame.stamp - seen_at > MEMORY_S:
             self._memory = None
             return None
-        # would the camera see that point now? project it into the phone image
+        # Kept only while the camera could not see it because it is *above* the view (what
+        # a chest camera loses as the user nears a lamp or bends); in view, or off to a side
+        # (the user turned: the frame has no yaw to carry it with), it is forgotten.
         p_opt = rot.T @ np.array([px, py, pz - self.cfg.user.chest_height])
         k = frame.intrinsics
+        above = False
         if p_opt[2] > 0:
             u, v = k.fx * p_opt[0] / p_opt[2] + k.cx, k.fy * p_opt[1] / p_opt[2] + k.cy
-            if 0 <= u < k.width and 0 <= v < k.height:
-                self._memory = None  # in view and not seen: it is gone
-                return None
+            above = v < 0 and 0 <= u < k.width
+        elif p_opt[1] < 0:  # behind the image plane, overhead
+            above = True
+        if not above:
+            self._memory = None
+            return None
         hazard = self._hazard(frame.stamp, px, py, pz, speed, old.cluster_px)
         self._memory = (seen_at, hazard)
         return hazard
@@ -248,10 +267,11 @@ class PhoneBranch:
             if stamp - self._brake_since < cfg.brake_hold_s:
                 cmd = VelocityCommand(stamp, "phone", Twist(), True, f"brake: obstacle at {where}",
                                       hazard)
-            else:  # stopped long enough: turn the pair away on the spot, never walk into it
+            else:  # stopped long enough: step the pair aside, never walk into it
                 turn = self._freer_side(body, x, y, hazard)
-                cmd = VelocityCommand(stamp, "phone", Twist(0.0, 0.0, turn * cfg.evade_turn_rate),
-                                      True, f"brake: turning away from obstacle at {where}",
+                cmd = VelocityCommand(stamp, "phone", Twist(0.0, turn * cfg.evade_lateral_speed,
+                                                            turn * cfg.evade_turn_rate),
+                                      True, f"brake: stepping aside from obstacle at {where}",
                                       hazard)
             return PhoneResult(cmd, BRAKE, hazard, pitch, self.coverage_lost, remembered, events)
         self._brake_since = None

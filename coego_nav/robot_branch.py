@@ -55,6 +55,9 @@ class _Rays:
         self.origin = t[:3, 3].astype(np.float32)
         self.decimation = decimation
         self.hfov = 2 * math.atan(k.width / 2 / k.fx)
+        # where the lower edge of the view meets the floor: nearer, the camera is blind low
+        down = mount.pitch + math.atan((k.height - k.cy) / k.fy)
+        self.floor_from = mount.height / math.tan(down) if down > 0.05 else 2.0
 
 
 class RobotBranch:
@@ -83,7 +86,8 @@ class RobotBranch:
         rays = self._rays.get(key)
         if rays is None:
             rays = self._rays[key] = _Rays(frame.intrinsics, self.mount, dec)
-            self.costmap.set_view(rays.hfov, self.mount.yaw, origin=(self.mount.x, self.mount.y))
+            self.costmap.set_view(rays.hfov, self.mount.yaw, origin=(self.mount.x, self.mount.y),
+                                  min_range=rays.floor_from)
         return rays
 
     def _depth(self, frame: DepthFrame, rays: _Rays) -> np.ndarray:
@@ -154,18 +158,21 @@ class RobotBranch:
         twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
         return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
-    def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
-        """The phone's hazards in the human-height layer of the costmap.
+    def add_human_points(self, points_user: np.ndarray, inflate: bool = True) -> None:
+        """Points the phone sees at human height (user frame x, y), into the costmap's
+        human-height layer.
 
-        The hazard is found in the user frame, placed in F_R with the user's estimated place
-        beside the robot (`user.offset_x/y`; headings assumed aligned by the harness), then
-        moved across by the user's side offset: the user walks the robot's track shifted by
-        that offset, so keeping the robot off the shifted point keeps the *user* off the real
-        one."""
-        u = self.cfg.user
-        pts = np.array([[u.offset_x + h.point_user[0], h.point_user[1]]
-                        for h in hazards]).reshape(-1, 2)
-        self.costmap.mark_human(pts)
+        They are placed in F_R with the user's estimated place behind the robot
+        (`user.offset_x`; headings assumed aligned by the harness) and moved across by the
+        user's side offset: the user walks the robot's track shifted by that offset, so
+        keeping the robot off the shifted point keeps the *user* off the real one. With
+        `inflate=False` (60 Hz phone frames) the costs follow at the next robot frame."""
+        pts = np.asarray(points_user, dtype=np.float64).reshape(-1, 2)
+        self.costmap.mark_human(pts + np.array([self.cfg.user.offset_x, 0.0]), inflate)
+
+    def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
+        """The phone's reported hazards as points of the human-height layer."""
+        self.add_human_points(np.array([h.point_user[:2] for h in hazards]).reshape(-1, 2))
 
     def _stop(self, stamp: float, why: str) -> RobotStep:
         self.admittance.reset()

@@ -19,6 +19,7 @@ import numpy as np
 
 from coego_nav.costmap import INSCRIBED, LETHAL
 
+UNKNOWN_WEIGHT = 2.0
 _STEPS = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2)))
 
 
@@ -45,11 +46,10 @@ def _graph(cost: np.ndarray, passable: np.ndarray, penalty: float, extra):
 def path_toward(cost: np.ndarray, start: tuple[int, int], goal_ij: tuple[float, float],
                 penalty: float = 4.0, extra: np.ndarray | None = None,
                 end_max_cost: int = 128) -> list[tuple[int, int]]:
-    """Cells from `start` to the reachable cell nearest `goal_ij` (a fractional cell position,
-    possibly off the grid), shortest under the cost-weighted metric. One Dijkstra from the
-    start; `[start]` alone when no reachable cell is nearer the goal than the start. The end
-    cell is one with cost below `end_max_cost` when there is one: a path should not end
-    against a wall, where the robot would arrive with its momentum.
+    """Cells from `start` toward `goal_ij` (a fractional cell position): to the goal itself
+    when it is on the map, else to the edge cell (cost below `end_max_cost`) with the least
+    estimated total, path so far plus the straight rest. One Dijkstra from the start;
+    `[start]` alone when the goal cannot be reached.
 
     `extra` adds a per-cell weight (e.g. to keep a search on one side).
     """
@@ -66,14 +66,25 @@ def path_toward(cost: np.ndarray, start: tuple[int, int], goal_ij: tuple[float, 
     graph = _graph(cost, passable, penalty, extra)
     start_idx = si * ny + sj
     dist, pred = dijkstra(graph, directed=False, indices=start_idx, return_predecessors=True)
-    reachable = np.flatnonzero(np.isfinite(dist))
-    roomy = reachable[cost.reshape(-1)[reachable] < end_max_cost]
-    if len(roomy):
-        reachable = np.union1d(roomy, [start_idx])
-    ii, jj = np.divmod(reachable, ny)
-    gap = np.hypot(ii - goal_ij[0], jj - goal_ij[1])
-    best = np.flatnonzero(gap <= gap.min() + 1e-9)
-    node = int(reachable[best[np.argmin(dist[reachable[best]])]])  # nearest goal, then shortest
+    gi, gj = int(math.floor(goal_ij[0] + 0.5)), int(math.floor(goal_ij[1] + 0.5))
+    if 0 <= gi < nx and 0 <= gj < ny:  # the goal is on the map: reach it, or say we cannot
+        if not np.isfinite(dist[gi * ny + gj]):
+            return [start]
+        node = gi * ny + gj
+    else:
+        # Off the map: leave it through the edge cell with the least A* estimate, the path
+        # so far plus the straight rest (what lies beyond the edge is not known yet).
+        edge = np.zeros((nx, ny), bool)
+        edge[[0, -1], :] = edge[:, [0, -1]] = True
+        edge &= cost < end_max_cost
+        cells = np.flatnonzero(edge.reshape(-1) & np.isfinite(dist))
+        if len(cells) == 0:
+            return [start]
+        ii, jj = np.divmod(cells, ny)
+        rest = np.hypot(ii - goal_ij[0], jj - goal_ij[1])
+        # unknown ground beyond the edge counts double, so the exit nearest the goal wins
+        # over one that is cheap to reach but leaves the goal as far as before
+        node = int(cells[np.argmin(dist[cells] + UNKNOWN_WEIGHT * rest)])
     path = [divmod(node, ny)]
     while node != start_idx:  # back along the predecessor tree: path length, not grid size
         node = int(pred[node])
@@ -88,8 +99,8 @@ def shortest_path(cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int
     return path if tuple(path[-1]) == tuple(goal) else None
 
 
-def segment_clear(cost: np.ndarray, a_ij, b_ij) -> bool:
-    """True when every cell on the straight segment a -> b is passable."""
+def segment_clear(cost: np.ndarray, a_ij, b_ij, below: int = INSCRIBED) -> bool:
+    """True when every cell on the straight segment a -> b costs less than `below`."""
     a, b = np.asarray(a_ij, float), np.asarray(b_ij, float)
     n = int(np.ceil(np.abs(b - a).max() * 2)) + 1
     t = np.linspace(0.0, 1.0, n)[:, None]
@@ -97,4 +108,4 @@ def segment_clear(cost: np.ndarray, a_ij, b_ij) -> bool:
     nx, ny = cost.shape
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
     cells = cells[inside]
-    return bool((cost[cells[:, 0], cells[:, 1]] < INSCRIBED).all())
+    return bool((cost[cells[:, 0], cells[:, 1]] < below).all())

@@ -11,6 +11,11 @@
 - `human_branch_ms`: a 256x192 float32 phone frame + gravity -> hazard, zone, v_human (median,
   a head-height lamp in the corridor).
 - `arbiter_us`: one arbiter decision (`tick`) with three live inputs (median, microseconds).
+- `render_robot_ms`, `render_phone_ms`: the simulator's ray caster plus sensor model, one
+  frame of each camera in the hallway (median).
+- `sim_realtime_factor`: simulated seconds per wall second of a `coego_fused` trial, both
+  cameras at their default rates and resolutions (20 simulated seconds, so the bench stays
+  under two minutes; the issue's figure is for 60).
 
 Example:
     coego bench --json
@@ -31,7 +36,8 @@ from coego_nav.raycast import K_D435, render, to_z16
 
 TARGETS = {"sentinel_ms": 0.3, "sentinel_vs_roi_copy": 4.0, "urgent_audio_ms": 30.0,
            "fresh_tts_ms": 100.0, "robot_branch_ms": 4.0, "human_branch_ms": 0.5,
-           "arbiter_us": 20.0}
+           "arbiter_us": 20.0, "sim_realtime_factor": 3.0}
+AT_LEAST = {"sim_realtime_factor"}  # figures whose target is a floor, not a ceiling
 
 
 def bench_sentinel(repeat: int = 1000) -> dict:
@@ -132,6 +138,26 @@ def bench_nav(repeat: int = 300) -> dict:
             "human_branch_ms": human_ms, "arbiter_us": statistics.median(ticks) * 1e6}
 
 
+def bench_sim(sim_seconds: float = 20.0) -> dict:
+    from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
+    from coego_nav.sim.render import Renderer
+    from coego_nav.sim.scene import hallway
+    from coego_voice.study.trial import run_trial
+
+    scene = hallway(0)
+    renderer = Renderer(scene)
+    out = {}
+    for name, spec, pose in (("render_robot_ms", robot_camera_spec(), (3.0, 0.0, 0.0)),
+                             ("render_phone_ms", phone_camera_spec(1.3), (2.1, -0.3, 0.0))):
+        cam = MockCamera(scene, spec, pose=lambda p=pose: p, renderer=renderer)
+        cam.connect()
+        out[name] = _median_ms(cam.read, 60)
+    t0 = time.perf_counter()
+    result = run_trial("coego_fused", 0, max_time=sim_seconds, keep_trace=False)
+    out["sim_realtime_factor"] = result.sim_time_s / (time.perf_counter() - t0)
+    return out
+
+
 def _median_ms(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -141,17 +167,17 @@ def _median_ms(fn, repeat: int) -> float:
     return statistics.median(times) * 1e3
 
 
-UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us"}
+UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us", "sim_realtime_factor": "x"}
 
 
 def run(tts_kind: str = "pyttsx3") -> dict:
-    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind)}
+    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind), **bench_sim()}
     out = {}
     for name, value in figures.items():
         entry = {"value": round(value, 4), "unit": UNITS.get(name, "ms")}
         if name in TARGETS:
             entry["target"] = TARGETS[name]
-            entry["ok"] = value <= TARGETS[name]
+            entry["ok"] = value >= TARGETS[name] if name in AT_LEAST else value <= TARGETS[name]
         out[name] = entry
     return out
 
@@ -171,7 +197,8 @@ def main(argv=None) -> int:
         print(json.dumps(figures))
         return 0
     for name, f in figures.items():
-        target = f" (target <= {f['target']}: {'ok' if f['ok'] else 'MISSED'})" if "target" in f \
-            else ""
+        sign = ">=" if name in AT_LEAST else "<="
+        target = f" (target {sign} {f['target']}: {'ok' if f['ok'] else 'MISSED'})" \
+            if "target" in f else ""
         print(f"{name:22s} {f['value']:10.4f} {f['unit']}{target}")
     return 0

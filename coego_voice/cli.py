@@ -3,6 +3,7 @@
 Example:
     coego demo
     coego replay DIR --height 0.1 --stills
+    coego sim --condition all --trials 5
     coego bench --json
     coego models list
 """
@@ -15,6 +16,7 @@ import sys
 COMMANDS = {
     "demo": ("coego_voice.demo", "the main job on the embedded defaults (no hardware, no weights)"),
     "replay": ("coego_voice.replay", "run the loop over a folder of depth/colour images"),
+    "sim": ("coego_voice.sim_cmd", "the hallway study in simulation, conditions compared"),
     "bench": ("coego_voice.bench", "latency figures against their targets (--json)"),
     "models": ("coego_voice.models_cmd", "the supported VLMs and where their weights are"),
 }

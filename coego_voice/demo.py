@@ -1,16 +1,21 @@
 """`coego demo`: the main job on the embedded defaults, with no hardware, network or weights.
 
-Today: the bundled real RealSense frames (a bedroom floor seen from 10 cm) replayed as stills
-through the whole loop, narration written to WAV, a summary printed.
+One seeded `coego_fused` trial of the simulated hallway study: both cameras rendered, the
+sentinel, both navigation branches, the arbiter and the narration all running on simulated
+time; speech is written as WAV files, the trial's top-down plot and figures are printed.
+`--frames` instead replays the bundled real RealSense frames (a bedroom floor seen from
+10 cm) through the narration and the robot branch.
 
-Example:
+Examples:
     coego demo --out /tmp/demo
+    coego demo --frames
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
 from coego_voice.replay import add_loop_arguments, run_and_report
@@ -18,13 +23,69 @@ from coego_voice.replay import add_loop_arguments, run_and_report
 BUNDLED = Path(__file__).parent / "data" / "realsense_floor"
 
 
+def _voice_factory(args, out: Path):
+    """Real speech (pyttsx3, or tones if it cannot start) into WAV files under OUT/audio."""
+    def make(config, clock):
+        from coego_voice.audio import make_sink
+        from coego_voice.loop import VoiceLoop
+        from coego_voice.tts import TTSError, make_synthesizer
+        from coego_voice.vlm import make_describer
+
+        describer = make_describer(args.model or config.vlm.model, args.model_path or "",
+                                   config.vlm.max_new_tokens, config.vlm.quantize_int8)
+        try:
+            synth = make_synthesizer(args.tts, config.audio.voice_rate_wpm)
+        except TTSError as exc:
+            print(f"{exc}; speech will be silent tones written to WAV")
+            synth = make_synthesizer("fake")
+        for old in (out / "audio").glob("*.wav"):
+            old.unlink()
+        return VoiceLoop(config, describer, synth, make_sink("wav", out / "audio"), clock=clock,
+                         sync_describe=True)
+    return make
+
+
+def run_sim_demo(args) -> int:
+    from coego_voice.study.report import plot_trial
+    from coego_voice.study.trial import run_trial
+
+    out: Path = args.out
+    print(f"Co-Ego demo: one simulated hallway trial (coego_fused, seed {args.seed}); "
+          f"narration as WAV under {out / 'audio'}")
+    result = run_trial("coego_fused", args.seed, max_time=args.max_time,
+                       voice_factory=_voice_factory(args, out))
+    plot = plot_trial(result, out / "trial.png")
+    for t, x, y, text in result.spoken:
+        print(f"  t={t:5.1f} s  robot at ({x:4.1f}, {y:+4.1f})  \"{text}\"")
+    r = result
+    status = "reached the goal" if r.completed else \
+        f"did NOT reach the goal within {args.max_time:.0f} s"
+    print(f"user {r.user_height:.2f} m: {status}; time {r.completion_s:.1f} s (stopped "
+          f"{r.stopped_s:.1f} s); user collisions {r.user_collisions} (head "
+          f"{r.head_collisions}), robot collisions {r.robot_collisions}; overrides "
+          f"{r.overrides}; {r.messages} messages, {r.words} words")
+    print(f"plot: {plot}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="coego demo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_loop_arguments(parser, "coego_out/demo")
+    parser.add_argument("--frames", action="store_true",
+                        help="replay the bundled real RealSense frames instead of a sim trial")
+    parser.add_argument("--seed", type=int, default=0, help="the sim trial's seed")
+    parser.add_argument("--max-time", type=float, default=60.0,
+                        help="simulated seconds the trial may take")
     parser.set_defaults(height=0.1, pitch=0.0)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if not args.frames:
+        try:
+            return run_sim_demo(args)
+        except ValueError as exc:
+            print(f"coego demo: {exc}", file=sys.stderr)
+            return 2
     print(f"Co-Ego demo: replaying {BUNDLED.name} (real RealSense frames, camera "
           f"{args.height:.2f} m above the floor)")
     return run_and_report("coego demo", args, BUNDLED, stills=True)

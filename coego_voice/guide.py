@@ -17,15 +17,21 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
-from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange, VelocityCommand
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
+from coego_nav.safety import guard
 from coego_voice.loop import VoiceLoop
 from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+
+
+ALIGN_WINDOW_S = 1.0
+ALIGN_MAX_TURN = math.radians(15)
 
 
 def to_arbiter_event(change: SourceChange, inputs) -> ArbiterEvent | None:
@@ -62,6 +68,8 @@ class Guide:
         self.arbiter = Arbiter(cfg.nav.arbiter, clock)
         self.plan_around_human_hazards = plan_around_human_hazards
         self._phone_zone = "inactive"
+        self.guarded = 0  # ticks whose command the collision guard cut down
+        self._turns: deque[tuple[float, float]] = deque(maxlen=90)  # (time, dyaw) per frame
         self.outputs: list[ArbiterOutput] = []
 
     @classmethod
@@ -76,6 +84,10 @@ class Guide:
     def robot_frame(self, frame: DepthFrame, goal_xy, motion=(0.0, 0.0, 0.0)) -> RobotStep:
         """A robot depth frame: narration first (the fast, cheap path), then v_APF."""
         self.voice.step(frame)
+        self._turns.append((self.clock(), float(motion[2]) if len(motion) > 2 else 0.0))
+        if self.arbiter.selected != "apf":
+            # another source drives (a brake, a sidestep): no progress is not a local minimum
+            self.robot.planner.hold_progress()
         step = self.robot.process(frame, goal_xy, motion)
         self.arbiter.submit(step.command, self.clock())
         return step
@@ -92,9 +104,14 @@ class Guide:
                 cap = self.phone.cfg.reactive.coverage_speed_cap if event.lost else 1.0
                 self.arbiter.set_speed_cap(cap)
                 self.voice.on_arbiter(event)
-        if self.plan_around_human_hazards:
-            self.robot.add_human_hazards([result.hazard] if result.hazard is not None else [])
-        self.arbiter.submit(result.command, self.clock())
+        if self.plan_around_human_hazards and self._headings_aligned():
+            self.robot.add_human_points(result.overhead_xy, inflate=False)
+        command = result.command
+        if self.plan_around_human_hazards and result.zone == "evade":
+            # the planner now steers around what the phone sees; the phone only brakes
+            command = VelocityCommand(command.stamp, command.source, command.twist, False,
+                                      "evade left to the planner", command.hazard)
+        self.arbiter.submit(command, self.clock())
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
                 and result.zone != "inactive" and result.hazard is not None):
             # brake <-> evade within one override: the same source, a new thing to say
@@ -104,9 +121,21 @@ class Guide:
         self._phone_zone = result.zone
         return result
 
+    def _headings_aligned(self) -> bool:
+        """The phone's points reach F_R assuming the user faces the robot's way, which holds
+        while the robot walks straight, not while it turns (the user follows with a lag)."""
+        now = self.clock()
+        turned = sum(abs(d) for t, d in self._turns if now - t <= ALIGN_WINDOW_S)
+        return turned <= ALIGN_MAX_TURN
+
     def tick(self, now: float | None = None) -> ArbiterOutput:
-        """One arbiter cycle; its source changes go to the narrator."""
+        """One arbiter cycle; its source changes go to the narrator. The output passes the
+        robot's own collision guard (an override must not drive it into what it sees)."""
         out = self.arbiter.tick(self.clock() if now is None else now)
+        safe = guard(self.robot.costmap, out.twist)
+        if safe != out.twist:
+            self.guarded += 1
+            out = ArbiterOutput(out.stamp, safe, out.selected, out.braking, out.events)
         for change in out.events:
             self.voice.record(change.stamp, "source_change", **change.to_json())
             event = to_arbiter_event(change, self.arbiter.cfg.inputs)

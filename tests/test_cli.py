@@ -31,10 +31,18 @@ def test_replay_real_frames_triggers_the_expected_frames(folder, tmp_path, capsy
     assert len(list((tmp_path / "audio").glob("*.wav"))) == len(spoken)
 
 
-def test_demo_runs_on_embedded_defaults(tmp_path, capsys):
-    assert cli.main(["demo", "--tts", "fake", "--out", str(tmp_path)]) == 0
+def test_demo_runs_one_sim_trial_on_embedded_defaults(tmp_path, capsys):
+    assert cli.main(["demo", "--tts", "fake", "--out", str(tmp_path), "--max-time", "6"]) == 0
     out = capsys.readouterr().out
     assert "geometric describer" in out  # no weights here: said in one line
+    assert "coego_fused" in out and "user collisions" in out
+    assert (tmp_path / "trial.png").stat().st_size > 0
+    assert list((tmp_path / "audio").glob("*.wav"))  # the narration, as WAV
+
+
+def test_demo_frames_replays_the_real_frames_with_commands(tmp_path, capsys):
+    assert cli.main(["demo", "--frames", "--tts", "fake", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
     assert (tmp_path / "events.jsonl").stat().st_size > 0
     assert out.count("robot would send vx") == 10  # the nav branch ran on every scene
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").open()]

@@ -11,7 +11,7 @@ from coego_nav.apf import ApfPlanner, attraction, repulsion
 from coego_nav.config import (
     AdmittanceConfig, ApfConfig, ConfigError, CostmapConfig, MotionLimits, NavConfig,
 )
-from coego_nav.costmap import INSCRIBED, LETHAL, Costmap
+from coego_nav.costmap import HUMAN_MAX, INSCRIBED, LETHAL, Costmap
 from coego_nav.depth import DepthFrame
 from coego_nav.geometry import CameraMount
 from coego_nav.raycast import K_D435, render, to_z16
@@ -26,7 +26,7 @@ def test_z_pass_through_drops_floor_and_overhead_points():
     assert grid.project(pts).sum() == 1
     grid.update(pts)
     assert grid.cost_at(2.0, 0.5) == LETHAL and grid.cost_at(1.0, 0.0) == 0
-    assert grid.cost_at(1.5, 0.0) == 0
+    assert grid.cost_at(1.5, 0.0) < INSCRIBED  # not an obstacle (inflation may reach it)
 
 
 def test_inflation_follows_nav2():
@@ -188,15 +188,17 @@ def test_phone_hazards_become_a_human_height_layer_in_the_robot_frame():
 
     cfg = NavConfig()
     branch = RobotBranch(cfg, CameraMount(height=0.4))
-    lamp = HumanHazard(0.0, 1.2, 0.0, 1.5, "head", math.inf, (1.2, 0.0, 1.5), 200)
+    lamp = HumanHazard(0.0, 1.23, 0.0, 1.5, "head", math.inf, (1.23, 0.0, 1.5), 200)
     branch.add_human_hazards([lamp])
-    x, y = cfg.user.offset_x + 1.2, cfg.user.offset_y  # where the user will meet it, in F_R
+    # 1.2 m ahead of the user, on the robot's track moved across by the user's side offset
+    x, y = cfg.user.offset_x + 1.23, 0.0
     grid = branch.costmap
-    assert grid.cost_at(x, y) == LETHAL
-    assert grid.cost_at(x, y + cfg.costmap.human_half_width - 0.06) == INSCRIBED
-    assert grid.human_cost.max() == LETHAL and grid.obstacles.sum() == 0  # its own layer
+    assert grid.human_cost[grid.to_cell(x, y)] == LETHAL  # its own layer, Nav2-inflated
+    assert grid.human_cost[grid.to_cell(x, y + cfg.costmap.human_half_width - 0.06)] == INSCRIBED
+    assert grid.cost_at(x, y) == HUMAN_MAX  # soft in the combined map: never a trap
+    assert grid.obstacles.sum() == 0
     branch.add_human_hazards([])  # no new report: it stays (the robot cannot see it) ...
     grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s / 2)
-    assert grid.cost_at(x, y) == LETHAL
+    assert grid.cost_at(x, y) == HUMAN_MAX
     grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s)  # ... then fades
     assert grid.cost_at(x, y) == 0

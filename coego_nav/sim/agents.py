@@ -79,7 +79,7 @@ class SimUser:
     lag_s: float = 0.3
     max_speed: float = 1.4
     accel: float = 1.2
-    gain: float = 1.5  # 1/s: how briskly the gap to the harness point is closed
+    gain: float = 4.0  # 1/s: how briskly the gap to the harness point is closed
     speed: float = 0.0
     pitch: float = 0.0  # chest camera pitch from posture, radians, + = down
     bends: list = field(default_factory=list)  # (start, end, pitch) episodes
@@ -158,10 +158,12 @@ class Contacts:
             self.solids.append((s, s.sample(spacing), lo, hi))
         self.release = release
         self.touching: set[tuple[str, int]] = set()
+        self.blocked: set[tuple[str, str]] = set()  # ("robot"|"user", "any") while in contact
         self.contacts: list[Contact] = []
         self.min_clearance = {"robot": math.inf, "user": math.inf}
 
     def check(self, t: float, robot: SimRobot, user: SimUser | None) -> list[Contact]:
+        self.blocked.clear()
         new = []
         new += self._check_robot(t, robot)
         if user is not None:
@@ -200,6 +202,8 @@ class Contacts:
             clear = float(gap.min())
             self.min_clearance["robot"] = min(self.min_clearance["robot"], clear)
             hit = clear <= 0.0
+            if hit:
+                self.blocked.add(("robot", "any"))
             if self._episode(("robot", i), hit, clear):
                 k = int(np.argmin(gap))
                 out.append(Contact(t, "robot", solid.name or solid.label, solid.label,
@@ -218,6 +222,8 @@ class Contacts:
             if solid.label != "wall":
                 self.min_clearance["user"] = min(self.min_clearance["user"], clear)
             hit = clear <= 0.0
+            if hit:
+                self.blocked.add(("user", "any"))
             if self._episode(("user", i), hit, clear):
                 z = min(float(body[gap <= 0.0, 2].max()), user.height)  # highest point hit
                 out.append(Contact(t, "user", solid.name or solid.label, solid.label,

@@ -236,6 +236,8 @@ class SensorModel:
             dy = np.abs(np.diff(z, axis=0)) > np.float32(self.edge_dropout) * z[1:, :]
             jump[:, 1:] |= dx
             jump[1:, :] |= dy
-        bad = jump | (uniform < self.dropout) | (z < self.min_range) | (z > self.max_range)
+        truth = depth  # the range gate acts on the true distance: no reading beyond it
+        bad = jump | (uniform < self.dropout) | (truth < self.min_range) | \
+            (truth > self.max_range)
         z[bad] = 0.0
         return z

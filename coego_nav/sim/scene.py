@@ -320,7 +320,7 @@ def hallway(seed: int, length: float = HALL_LENGTH, width: float = HALL_WIDTH,
     ]
     kinds = ["cabinet", "cabinet", "chair", "lamp", "branch"]
     rng.shuffle(kinds)
-    slots = np.linspace(2.4, length - 2.2, len(kinds)) + rng.uniform(-0.3, 0.3, len(kinds))
+    slots = np.linspace(3.0, length - 2.0, len(kinds)) + rng.uniform(-0.25, 0.25, len(kinds))
     for n, (kind, x) in enumerate(zip(kinds, slots, strict=True)):
         side = 1.0 if rng.random() < 0.5 else -1.0
         name = f"{kind} {n + 1}"

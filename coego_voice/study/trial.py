@@ -84,9 +84,12 @@ def _pose_delta(a, b) -> tuple[float, float, float]:
 
 
 def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene | None = None,
-              voice: VoiceLoop | None = None, bending: bool = True,
-              user_height: float | None = None, keep_trace: bool = True) -> TrialResult:
-    """Run one trial to completion (the robot at the goal) or `max_time`."""
+              voice_factory=None, bending: bool = True, user_height: float | None = None,
+              keep_trace: bool = True) -> TrialResult:
+    """Run one trial to completion (the robot at the goal) or `max_time`.
+
+    `voice_factory(config, clock)` builds the voice loop (default: fakes, no audio); the
+    demo passes one with real speech written to WAV."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
     rng = np.random.default_rng(10_000 + seed)
@@ -95,10 +98,8 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
     scene.validate(user_height=height)
     config = trial_config(height)
     clock = _Clock()
-    if voice is None:
-        voice = VoiceLoop.for_tests(config, clock=clock)
-    else:
-        voice.clock = voice.narrator.clock = clock
+    voice = voice_factory(config, clock) if voice_factory else \
+        VoiceLoop.for_tests(config, clock=clock)
     guide = Guide(voice, clock, plan_around_human_hazards=condition == "coego_fused")
     x0, y0, yaw0 = scene.start
     robot = SimRobot(x0, y0, yaw0)
@@ -107,15 +108,16 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                    leash=(back, side))
     user.bends = bending_episodes(rng, max_time) if bending else []
     renderer = Renderer(scene)
-    robot_cam = MockCamera(scene, robot_camera_spec(config.mount.height, seed=seed), robot.pose,
-                           clock, renderer)
+    robot_spec = robot_camera_spec(config.mount.height, seed=seed)
+    robot_spec.with_color = voice.describer.is_model  # colour only feeds a VLM; it costs 30%
+    robot_cam = MockCamera(scene, robot_spec, robot.pose, clock, renderer)
     phone_cam = MockCamera(scene, phone_camera_spec(user.chest_height, seed=seed + 1), user.pose,
                            clock, renderer)
     _check_cameras(scene, robot_cam, phone_cam)
     contacts = Contacts(scene)
     use_phone = condition != "robot_only"
     next_robot = next_phone = next_tick = 0.0
-    last_pose = robot.pose()
+    last_pose = free_robot = robot.pose()
     stopped = 0.0
     trace, spoken_at = [], 0
     spoken: list = []
@@ -126,13 +128,22 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
             t = clock.t
             if t >= next_robot - 1e-9:
                 frame = robot_cam.read()
-                voice.push_color(frame.color)
+                if frame.color is not None:
+                    voice.push_color(frame.color)
                 pose = robot.pose()
                 goal = _pose_delta(pose, (*scene.goal, 0.0))[:2]
                 guide.robot_frame(frame.depth, goal, _pose_delta(last_pose, pose))
                 last_pose = pose
                 next_robot += 1.0 / robot_cam.spec.rate_hz
                 contacts.check(t, robot, user)
+                # the robot cannot walk through solids: back to where it was last free (the
+                # user, as in the paper, brushes past what they walk into: it is counted)
+                if ("robot", "any") in contacts.blocked:
+                    robot.x, robot.y, robot.yaw = free_robot
+                    robot.vx = robot.vy = 0.0
+                else:
+                    free_robot = robot.pose()
+
                 if keep_trace:
                     trace.append((round(t, 3), robot.x, robot.y, robot.yaw, user.x, user.y,
                                   guide.arbiter.selected))
@@ -155,6 +166,7 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                 break
             if robot.speed < 0.05 and abs(robot.wz) < 0.05:
                 stopped += DT
+    voice.close()
     users = [c for c in contacts.contacts if c.body == "user" and c.label != "wall"]
     walls = [c for c in contacts.contacts if c.body == "user" and c.label == "wall"]
     counters = voice.counters

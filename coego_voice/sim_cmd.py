@@ -1,0 +1,107 @@
+"""`coego sim`: the paper's hallway study in simulation, under one or more conditions.
+
+Writes trials.csv / trials.json (one row per trial), summary.json and summary.md (mean +- std
+per condition, like the paper's table), a top-down PNG per trial and summary.png comparing
+the conditions. Seeds are reproducible: trial k of a run with --seed S uses seed S + k, the
+same hallway and user for every condition.
+
+Examples:
+    coego sim --condition all --trials 10 --seed 0 --out coego_out/sim
+    coego sim --condition robot_only,coego_fused --trials 3 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from coego_nav.sim.scene import SceneError, load_scene
+from coego_voice.study.report import markdown_table, plot_summary, plot_trial, summarize, \
+    write_results
+from coego_voice.study.trial import CONDITIONS, run_trial
+
+
+def parse_conditions(text: str) -> list[str]:
+    """'all', one condition, or several comma-separated; unknown names are an error."""
+    if text.strip() == "all":
+        return list(CONDITIONS)
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [n for n in names if n not in CONDITIONS]
+    if unknown or not names:
+        raise ValueError(f"unknown condition(s) {unknown or [text]}; choose from "
+                         f"{', '.join(CONDITIONS)} or 'all'")
+    return names
+
+
+def _progress(done: int, total: int, started: float, label: str) -> None:
+    width = 28
+    filled = int(width * done / max(1, total))
+    eta = (time.monotonic() - started) / max(1, done) * (total - done)
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
+                     f"{label:<24s} eta {eta:4.0f} s")
+    sys.stderr.flush()
+
+
+def run_study(conditions: list[str], trials: int, seed: int, out: Path | None,
+              max_time: float, scene_path: Path | None = None, plots: bool = True,
+              progress: bool = True, voice_factory=None) -> tuple[list, dict]:
+    """Run every (condition, trial); returns (results, summary) and writes files to `out`."""
+    base_scene = load_scene(scene_path) if scene_path else None
+    results = []
+    total, started = len(conditions) * trials, time.monotonic()
+    for k in range(trials):
+        for cond in conditions:
+            if progress:
+                _progress(len(results), total, started, f"{cond} seed {seed + k}")
+            results.append(run_trial(cond, seed + k, max_time=max_time, scene=base_scene,
+                                     voice_factory=voice_factory))
+            if out is not None and plots:
+                plot_trial(results[-1], out / "trials" / f"{cond}_seed{seed + k}.png")
+    if progress:
+        _progress(total, total, started, "done")
+        sys.stderr.write("\n")
+    rows = [r.row() for r in results]
+    summary = summarize(rows)
+    if out is not None:
+        write_results(out, rows, summary)
+        if plots:
+            plot_summary(summary, out / "summary.png")
+    return results, summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="coego sim", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--condition", default="all",
+                        help=f"one of {', '.join(CONDITIONS)}, several comma-separated, or all")
+    parser.add_argument("--trials", type=int, default=5, help="trials per condition")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial")
+    parser.add_argument("--max-time", type=float, default=120.0,
+                        help="simulated seconds before a trial counts as not completed")
+    parser.add_argument("--scene", type=Path,
+                        help="a scene file (JSON or TOML) instead of the random hallway")
+    parser.add_argument("--out", type=Path, default=Path("coego_out/sim"), help="output folder")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--json", action="store_true",
+                        help="print the summary as one JSON object keyed by condition")
+    args = parser.parse_args(argv)
+    try:
+        conditions = parse_conditions(args.condition)
+        if args.trials < 1:
+            raise ValueError("--trials must be >= 1")
+        if not 1.0 <= args.max_time <= 3600:
+            raise ValueError("--max-time must be in [1, 3600] s")
+        _, summary = run_study(conditions, args.trials, args.seed, args.out, args.max_time,
+                               args.scene, plots=not args.no_plots, progress=not args.json)
+    except (ValueError, SceneError) as exc:
+        print(f"coego sim: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(markdown_table(summary))
+        print(f"results: {args.out}")
+    return 0

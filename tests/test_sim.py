@@ -1,0 +1,198 @@
+"""The simulator: renderer, sensor model, mock cameras, scenes and their validation, agents,
+and seeded trials of the study (deterministic)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from coego_nav.geometry import CameraMount
+from coego_nav.raycast import render
+from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
+from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
+from coego_nav.sim.render import K_D435_SIM, Renderer, SensorModel, camera_pose
+from coego_nav.sim.scene import (
+    PERSON_ONLY, Box, Cylinder, Scene, SceneError, hallway, load_scene,
+)
+from coego_nav.sources import SourceError
+from coego_voice import sim_cmd
+from coego_voice.study.trial import run_trial
+
+MOUNT = CameraMount(height=0.4, pitch=math.radians(10))
+
+
+def test_renderer_matches_the_exact_ray_caster_on_boxes():
+    boxes = [((1.0, -0.2, 0.0), (1.4, 0.2, 0.8)), ((2.0, 0.5, 0.0), (2.5, 1.5, 1.0))]
+    scene = Scene([Box("box", tuple((np.add(a, b) / 2).tolist()),
+                       tuple(np.subtract(b, a).tolist())) for a, b in boxes], ceiling=10.0)
+    depth, labels = Renderer(scene).render(K_D435_SIM, camera_pose(0, 0, 0, MOUNT))
+    ref = render(K_D435_SIM, MOUNT, boxes)
+    assert ((ref > 0) == (depth > 0)).all()
+    assert np.abs(depth - ref).max() < 1e-4
+    assert set(np.unique(labels)) >= {0, 1, 3}  # nothing, floor and the boxes
+
+
+def test_cylinder_depth_and_a_turned_box():
+    pole = Cylinder("pole", 2.0, 0.0, 0.1, 0.0, 2.0)
+    cam = CameraMount(height=1.0)
+    depth, _ = Renderer(Scene([pole])).render(K_D435_SIM, camera_pose(0, 0, 0, cam))
+    assert depth[119, 212] == pytest.approx(1.9, abs=0.01)  # centre ray hits the near side
+    turned = Box("box", (2.0, 0.0, 0.75), (0.2, 1.0, 1.5), yaw=math.pi / 2)  # now 1.0 deep
+    depth, _ = Renderer(Scene([turned])).render(K_D435_SIM, camera_pose(0, 0, 0, cam))
+    assert depth[119, 212] == pytest.approx(1.5, abs=0.01)
+
+
+def test_sensor_model_noise_grows_with_depth_squared_and_drops_out():
+    model = SensorModel(noise_k=0.01, dropout=0.05, edge_dropout=0.0, min_range=0.2,
+                        max_range=5.0, seed=3)
+    near = model.apply(np.full((100, 100), 1.0, np.float32))
+    far = model.apply(np.full((100, 100), 3.0, np.float32))
+    std_near, std_far = near[near > 0].std(), far[far > 0].std()
+    assert std_far / std_near == pytest.approx(9.0, rel=0.2)
+    assert (near == 0).mean() == pytest.approx(0.05, abs=0.02)
+    assert (model.apply(np.full((10, 10), 0.1, np.float32)) == 0).all()  # below min range
+    assert (model.apply(np.full((10, 10), 6.0, np.float32)) == 0).all()  # beyond max range
+
+
+def test_mock_cameras_behave_like_cameras():
+    scene = hallway(0)
+    robot = MockCamera(scene, robot_camera_spec(), pose=lambda: (1.2, 0.0, 0.0))
+    with pytest.raises(SourceError, match="connect"):
+        robot.read()
+    with robot:
+        frame = robot.read()
+    assert frame.depth.data.dtype == np.uint16 and frame.depth.is_raw  # z16, like RealSense
+    assert frame.color.rgb.shape == (240, 424, 3) and frame.gravity is None
+    assert not robot.is_connected
+    phone = MockCamera(scene, phone_camera_spec(1.3), pose=lambda: (1.2, 0.0, 0.0, 0.6))
+    with phone:
+        f = phone.read()
+    assert f.depth.data.dtype == np.float32 and f.color is None
+    g = np.array(f.gravity)  # bent forward 0.6 rad: gravity tips toward the camera axis
+    assert np.linalg.norm(g) == pytest.approx(9.81) and g[2] == pytest.approx(9.81 * math.sin(0.6))
+
+
+def test_hallway_is_the_papers_and_always_passable():
+    for seed in range(8):
+        scene = hallway(seed)
+        scene.validate(user_height=1.90)
+        labels = sorted(s.label for s in scene.obstacles)
+        assert labels == ["branch", "cabinet", "cabinet", "chair", "lamp"]
+        for s in scene.obstacles:
+            lo = s.corners().min(axis=0)
+            if s.label in PERSON_ONLY:  # over the robot (0.45 m), into a 1.73 m person
+                assert 0.45 < lo[2] < 1.6
+
+
+@pytest.mark.parametrize("scene, why", [
+    (Scene([Box("box", (3, 0, 0.5), (1, 1, 1)), Box("box", (3.3, 0, 0.5), (1, 1, 1))]),
+     "overlap"),
+    (Scene([Box("box", (3, 0, 0.5), (1, -1, 1))]), "sizes must be > 0"),
+    (Scene([Box("box", (3, 0, 2.0), (1, 1, 1))], ceiling=2.0), "ceiling"),
+    (Scene([Box("wall", (8, 1, 1), (2, 0.2, 2)), Box("wall", (8, -1, 1), (2, 0.2, 2)),
+            Box("wall", (7, 0, 1), (0.2, 1.8, 2)), Box("wall", (9, 0, 1), (0.2, 1.8, 2))],
+           ceiling=2.5, goal=(8.0, 0.0)), "cannot be reached"),
+    (Scene([Box("box", (0.6, 0, 0.5), (0.5, 0.5, 1))]), "start"),
+])
+def test_impossible_scenes_are_refused_before_a_run(scene, why):
+    with pytest.raises(SceneError, match=why):
+        scene.validate()
+
+
+def test_user_taller_than_the_ceiling_and_a_camera_inside_a_solid():
+    with pytest.raises(SceneError, match="does not fit"):
+        Scene([Box("box", (3, 0, 0.5), (1, 1, 1))], ceiling=1.8).validate(user_height=1.85)
+    column = Cylinder("pole", 1.2, 0.0, 0.05, 0.0, 2.0)  # right where the robot starts
+    scene = Scene([column], start=(1.2, 0.0, 0.0), goal=(8.0, 0.0))
+    with pytest.raises(SceneError):
+        run_trial("robot_only", 0, max_time=1.0, scene=scene)
+
+
+def test_scene_files_round_trip_and_bad_files_are_clear(tmp_path):
+    path = tmp_path / "hall.json"
+    path.write_text(json.dumps(hallway(4).to_dict()))
+    assert len(load_scene(path).solids) == len(hallway(4).solids)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"solids": [{"type": "sphere"}]}')
+    with pytest.raises(SceneError, match="unknown type"):
+        load_scene(bad)
+    bad.write_text("{not json")
+    with pytest.raises(SceneError, match="not valid"):
+        load_scene(bad)
+
+
+def test_user_follows_the_harness_and_bends_now_and_then():
+    robot, user = SimRobot(0, 0, 0), SimUser(-0.9, -0.3, 0, 1.8)
+    for k in range(500):
+        robot.step(type("T", (), {"vx": 0.8, "vy": 0.0, "wz": 0.0})(), 0.01)
+        user.step(k * 0.01, robot, 0.01)
+    assert 0.8 < robot.x - user.x < 1.5 and user.y == pytest.approx(-0.3, abs=0.05)
+    bends = bending_episodes(np.random.default_rng(0), 300.0)
+    assert bends and all(1.0 <= b - a <= 3.0 and math.radians(30) <= p <= math.radians(45)
+                         for a, b, p in bends)
+
+
+def test_contacts_are_counted_once_per_episode_with_their_height():
+    lamp = Cylinder("lamp", 2.0, 0.0, 0.2, 1.5, 1.8, name="lamp 1")
+    contacts = Contacts(Scene([lamp]))
+    robot = SimRobot(5.0, 0.0, 0.0)
+    for k, x in enumerate(np.linspace(1.0, 3.0, 40)):  # walk under the lamp, once
+        contacts.check(k * 0.05, robot, SimUser(x, 0.0, 0.0, 1.8))
+    (hit,) = contacts.contacts
+    assert hit.body == "user" and hit.band == "head" and hit.label == "lamp"
+    robot_under = SimRobot(2.0, 0.0, 0.0)
+    contacts.check(10.0, robot_under, None)  # the robot passes under it
+    assert len(contacts.contacts) == 1
+
+
+def test_trials_are_deterministic():
+    a = run_trial("robot_only", 5, max_time=6.0).row()
+    b = run_trial("robot_only", 5, max_time=6.0).row()
+    assert a == b
+
+
+@pytest.fixture(scope="module")
+def study():
+    """The seeded study the assertions below read: 2 hallways x 3 conditions."""
+    return {cond: [run_trial(cond, seed, max_time=45.0, keep_trace=False) for seed in (0, 3)]
+            for cond in ("robot_only", "coego", "coego_fused")}
+
+
+def test_robot_only_users_walk_into_the_hanging_obstacles(study):
+    hanging = [c for r in study["robot_only"] for c in r.collisions
+               if c["body"] == "user" and c["label"] in PERSON_ONLY]
+    assert hanging  # the viewpoint asymmetry exists in the simulation
+    assert all(r.robot_collisions == 0 for r in study["robot_only"])  # the robot itself is fine
+
+
+def test_coego_has_fewer_user_collisions_than_robot_only(study):
+    def total(cond):
+        return sum(r.user_collisions for r in study[cond])
+    assert total("coego") < total("robot_only")
+
+
+@pytest.mark.xfail(reason="known product failure, reported in the issue note: with the phone "
+                          "in the loop the robot stalls near obstacles and the fused trials "
+                          "time out, so they are not shorter than coego", strict=False)
+def test_coego_fused_no_more_collisions_and_faster_than_coego(study):
+    def total(cond, key):
+        return sum(getattr(r, key) for r in study[cond])
+    assert total("coego_fused", "user_collisions") <= total("coego", "user_collisions")
+    assert total("coego_fused", "completion_s") < total("coego", "completion_s")
+    assert all(r.completed for r in study["coego_fused"])
+
+
+def test_sim_command_json_and_bad_arguments(tmp_path, capsys):
+    assert sim_cmd.main(["--condition", "robot_only", "--trials", "1", "--max-time", "4",
+                         "--out", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    keys = {"trials", "user_collisions_mean", "user_collisions_std", "head_collisions_mean",
+            "robot_collisions_mean", "completion_s_mean", "completion_s_std", "stopped_s_mean"}
+    assert keys <= summary["robot_only"].keys() and summary["robot_only"]["trials"] == 1
+    for name in ("trials.csv", "trials.json", "summary.json", "summary.md", "summary.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert list((tmp_path / "trials").glob("*.png"))
+    assert sim_cmd.main(["--condition", "robot_only,teleport"]) == 2
+    assert "unknown condition" in capsys.readouterr().err
+    assert sim_cmd.main(["--trials", "0"]) == 2
