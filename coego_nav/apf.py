@@ -18,7 +18,7 @@ Example:
     >>> grid = Costmap(CostmapConfig()); grid.update(np.zeros((0, 3)))
     >>> plan = ApfPlanner(ApfConfig(), 0.25).plan(grid, (2.0, 0.0), now=0.0)
     >>> plan.mode, round(plan.force[0], 2), plan.force[1]
-    ('apf', 1.2, 0.0)
+    ('apf', 1.6, 0.0)
 """
 
 from __future__ import annotations

@@ -143,7 +143,6 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                     robot.vx = robot.vy = 0.0
                 else:
                     free_robot = robot.pose()
-
                 if keep_trace:
                     trace.append((round(t, 3), robot.x, robot.y, robot.yaw, user.x, user.y,
                                   guide.arbiter.selected))

@@ -1,0 +1,18 @@
+"""Every module's docstring example runs (STYLE: each module's docstring holds one)."""
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = ["coego_nav.config", "coego_nav.arbiter", "coego_nav.admittance", "coego_nav.apf",
+           "coego_nav.costmap", "coego_nav.search", "coego_nav.reactive", "coego_nav.safety",
+           "coego_nav.robot_branch", "coego_nav.sources", "coego_nav.sim.scene",
+           "coego_nav.sim.render", "coego_nav.sim.camera", "coego_nav.sim.agents",
+           "coego_voice.guide", "coego_voice.study.report", "coego_voice.sentinel"]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples_run(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0 and result.attempted > 0
