@@ -115,10 +115,6 @@ class ApfPlanner:
         goal cannot be judged, so the no-progress rule must not fire."""
         self._progress.clear()
 
-    @property
-    def escaping(self) -> bool:
-        return self._escape is not None
-
     def plan(self, grid: Costmap, goal_xy, now: float) -> ApfPlan:
         """Force for the robot at the origin of `grid`, toward `goal_xy` (F_R)."""
         cfg = self.cfg
@@ -139,10 +135,14 @@ class ApfPlanner:
                                      or self._line_blocked(grid, goal, dist)):
             self._escape = (now, dist)
             self.escapes += 1
+        detail = ""
         if self._escape is not None:
-            return self._escape_plan(grid, goal, dist, now)
+            plan = self._escape_plan(grid, goal, dist, now, obstacles, f_rep)
+            if plan is not None:
+                return plan
+            detail = "escape ended"
         return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
-                       tuple(map(float, f_rep)), "apf", dist)
+                       tuple(map(float, f_rep)), "apf", dist, detail=detail)
 
     def _stuck(self, total, f_att, dist: float, now: float) -> bool:
         cfg = self.cfg
@@ -163,7 +163,9 @@ class ApfPlanner:
         res = grid.cfg.resolution
         return ((goal[0] - grid.x0) / res - 0.5, (goal[1] - grid.y0) / res - 0.5)
 
-    def _escape_plan(self, grid: Costmap, goal: np.ndarray, dist: float, now: float) -> ApfPlan:
+    def _escape_plan(self, grid: Costmap, goal: np.ndarray, dist: float, now: float,
+                     obstacles: np.ndarray, f_rep: np.ndarray) -> ApfPlan | None:
+        """The escape's step, or None once it has ended (the plain field takes over)."""
         cfg = self.cfg
         since, _ = self._escape
         start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
@@ -176,11 +178,7 @@ class ApfPlanner:
             self._side = 0
             self._sub = None
             self._progress.clear()
-            f_att = attraction(goal, cfg)
-            f_rep = repulsion(grid.obstacle_points(), cfg, self.inscribed_radius)
-            total = f_att + f_rep
-            return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
-                           tuple(map(float, f_rep)), "apf", dist, detail="escape ended")
+            return None
         sub = self._subgoal(grid, goal, goal_ij, start, now)
         if sub is None:
             return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "unreachable", dist,
@@ -189,8 +187,6 @@ class ApfPlanner:
         # The path keeps the robot's body clear. Of the repulsion, keep only the part across
         # the path (it centres the robot in a passage without pushing it back out), unless the
         # robot is already nearly touching something.
-        obstacles = grid.obstacle_points()
-        f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
         nearest = float(np.hypot(obstacles[:, 0], obstacles[:, 1]).min()) if len(obstacles) \
             else math.inf
         if nearest > self.inscribed_radius + 0.05 and np.hypot(*f_att) > 1e-9:

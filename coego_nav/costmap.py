@@ -31,19 +31,17 @@ HUMAN_MAX = 252  # the human-height layer's highest cost in the combined map
 
 
 def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
-            inflation_radius: float, cost_scaling_factor: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nav2 inflation of a boolean obstacle grid: (uint8 cost, float32 distance in metres to
-    the nearest obstacle cell)."""
-    free = np.where(obstacles, 0, 255).astype(np.uint8)
+            inflation_radius: float, cost_scaling_factor: float) -> np.ndarray:
+    """Nav2 inflation of a boolean obstacle grid, as uint8 costs."""
     if not obstacles.any():
-        dist = np.full(obstacles.shape, np.inf, np.float32)
-        return np.zeros(obstacles.shape, np.uint8), dist
+        return np.zeros(obstacles.shape, np.uint8)
+    free = np.where(obstacles, 0, 255).astype(np.uint8)
     dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * np.float32(resolution)
     decay = 252.0 * np.exp(-cost_scaling_factor * (dist - inscribed_radius))
     cost = np.where(dist <= inflation_radius, decay, 0.0)
     cost = np.where(dist <= inscribed_radius, INSCRIBED, cost)
     cost = np.where(obstacles, LETHAL, cost)
-    return np.clip(cost, 0, 254).astype(np.uint8), dist
+    return np.clip(cost, 0, 254).astype(np.uint8)
 
 
 class _OdomMemory:
@@ -101,7 +99,6 @@ class Costmap:
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
-        self.distance = np.full((self.nx, self.ny), np.inf, np.float32)
         self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
 
@@ -209,17 +206,16 @@ class Costmap:
 
     def _inflate(self) -> None:
         cfg = self.cfg
-        self.cost, self.distance = inflate(self.obstacles, cfg.resolution, cfg.inscribed_radius,
-                                           cfg.inflation_radius, cfg.cost_scaling_factor)
+        self.cost = inflate(self.obstacles, cfg.resolution, cfg.inscribed_radius,
+                            cfg.inflation_radius, cfg.cost_scaling_factor)
         if self._human.any():
             r = cfg.human_half_width
-            self.human_cost, hdist = inflate(self._human, cfg.resolution, r, r + 0.25,
-                                             cfg.cost_scaling_factor)
+            self.human_cost = inflate(self._human, cfg.resolution, r, r + 0.25,
+                                      cfg.cost_scaling_factor)
             # Soft: at most 252, never lethal for the robot, which fits under a lamp and may
             # already stand beneath a branch when the phone, 0.9 m behind, first sees it. The
             # search pays up to five times the length to cross it, so it goes round.
             self.cost = np.maximum(self.cost, np.minimum(self.human_cost, HUMAN_MAX))
-            self.distance = np.minimum(self.distance, hdist)
         else:
             self.human_cost = np.zeros_like(self.cost)
 
@@ -228,11 +224,6 @@ class Costmap:
         """Cost of the cell holding (x, y); off-grid is unknown and reads as 0."""
         i, j = self.to_cell(x, y)
         return int(self.cost[i, j]) if self.inside(i, j) else 0
-
-    def distance_at(self, x: float, y: float) -> float:
-        """Distance (m) from (x, y)'s cell to the nearest obstacle; inf if none."""
-        i, j = self.to_cell(x, y)
-        return float(self.distance[i, j]) if self.inside(i, j) else math.inf
 
     def obstacle_points(self) -> np.ndarray:
         """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into; the

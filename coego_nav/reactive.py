@@ -34,7 +34,6 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -89,7 +88,7 @@ def levelling_rotation(gravity) -> np.ndarray:
     return np.stack([forward, left, up])
 
 
-@dataclass(frozen=True)
+@dataclass
 class PhoneResult:
     """One phone frame's outcome."""
 
@@ -110,8 +109,9 @@ class PhoneBranch:
     """Stateful: the remembered hazard and the coverage state. `process` never raises on a
     bad frame or gravity; it returns None and counts it, so the arbiter times the branch out."""
 
-    def __init__(self, cfg: NavConfig):
+    def __init__(self, cfg: NavConfig, overhead: bool = False):
         self.cfg = cfg
+        self.overhead = overhead  # also report points for the human-height costmap layer
         self.counters: Counter[str] = Counter()
         self.errors: list[str] = []
         self.coverage_lost = False
@@ -165,10 +165,6 @@ class PhoneBranch:
         corridor = body & (x > 0) & (np.abs(y) <= user.half_width) & (x <= cfg.warning_distance)
         pitch = math.degrees(math.asin(max(-1.0, min(1.0, float(rot[2, 2])))))
         events = self._coverage(frame, rot, pitch)
-        # everything at body height the robot's camera passes under, for the costmap layer
-        high = valid & (h > cfg.overhead_min_height) & (h <= user.height + user.head_margin) \
-            & (x > 0) & (x <= cfg.overhead_range) & (np.abs(y) <= user.half_width + 0.2)
-        overhead = np.stack([x[high][::OVERHEAD_STRIDE], y[high][::OVERHEAD_STRIDE]], 1)
         hazard = self._nearest(frame.stamp, corridor, x, y, h, speed)
         remembered = False
         if hazard is None:
@@ -177,7 +173,16 @@ class PhoneBranch:
         else:
             self._memory = (frame.stamp, hazard)
         result = self._decide(frame.stamp, hazard, body, x, y, pitch, remembered, events)
-        return dataclasses.replace(result, overhead_xy=overhead)
+        if self.overhead:  # only the fused costmap layer reads these
+            result.overhead_xy = self._overhead(valid, x, y, h)
+        return result
+
+    def _overhead(self, valid, x, y, h) -> np.ndarray:
+        """What is at body height above the robot's clearance, in a widened corridor."""
+        cfg, user = self.cfg.reactive, self.cfg.user
+        high = valid & (h > cfg.overhead_min_height) & (h <= user.height + user.head_margin) \
+            & (x > 0) & (x <= cfg.overhead_range) & (np.abs(y) <= user.half_width + 0.2)
+        return np.stack([x[high][::OVERHEAD_STRIDE], y[high][::OVERHEAD_STRIDE]], 1)
 
     def _nearest(self, stamp, corridor, x, y, h, speed) -> HumanHazard | None:
         cfg = self.cfg.reactive

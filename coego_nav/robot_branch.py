@@ -97,16 +97,6 @@ class RobotBranch:
             z *= np.float32(frame.depth_scale)
         return z
 
-    def points(self, frame: DepthFrame) -> np.ndarray:
-        """N x 3 points in F_R from the (decimated) valid pixels of `frame`."""
-        rays = self._rays_for(frame)
-        z = self._depth(frame, rays)
-        with np.errstate(invalid="ignore"):
-            ok = (z >= MIN_DEPTH) & (z <= self.cfg.costmap.max_range)  # NaN compares False
-        o = rays.origin
-        return np.stack([rays.x[ok] * z[ok] + o[0], rays.y[ok] * z[ok] + o[1],
-                         rays.z[ok] * z[ok] + o[2]], axis=1)
-
     def obstacle_cells(self, frame: DepthFrame) -> tuple[np.ndarray, int]:
         """This frame's occupied cells, and how many points made them: the Z pass-through
         runs on heights alone, so x and y are computed only for points that pass it."""

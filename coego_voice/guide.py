@@ -64,13 +64,12 @@ class Guide:
         self.voice = voice
         self.clock = clock
         self.robot = RobotBranch(cfg.nav, cfg.mount.to_mount())
-        self.phone = PhoneBranch(cfg.nav)
+        self.phone = PhoneBranch(cfg.nav, overhead=plan_around_human_hazards)
         self.arbiter = Arbiter(cfg.nav.arbiter, clock)
         self.plan_around_human_hazards = plan_around_human_hazards
         self._phone_zone = "inactive"
         self.guarded = 0  # ticks whose command the collision guard cut down
         self._turns: deque[tuple[float, float]] = deque(maxlen=90)  # (time, dyaw) per frame
-        self.outputs: list[ArbiterOutput] = []
 
     @classmethod
     def for_tests(cls, **kwargs) -> Guide:
@@ -141,11 +140,4 @@ class Guide:
             event = to_arbiter_event(change, self.arbiter.cfg.inputs)
             if event is not None:
                 self.voice.on_arbiter(event)
-        self.outputs.append(out)
         return out
-
-    def command_record(self, out: ArbiterOutput) -> dict:
-        """A loggable line for one output."""
-        t = out.twist
-        return {"t": None if not math.isfinite(out.stamp) else round(out.stamp, 3),
-                "source": out.selected, "braking": out.braking, **t.to_json()}

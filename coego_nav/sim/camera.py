@@ -107,5 +107,4 @@ class MockCamera(DepthSource):
             g = t_world_opt[:3, :3].T @ np.array([0.0, 0.0, -GRAVITY])
             gravity = (float(g[0]), float(g[1]), float(g[2]))
         self.frames += 1
-        self.last_labels = labels
         return SourceFrame(frame, color, gravity)

@@ -100,11 +100,9 @@ def plot_trial(result, path: Path) -> Path:
             ax.add_patch(Circle((s.x, s.y), s.radius, facecolor=color, edgecolor="k",
                                 hatch=hatch, alpha=0.8, lw=0.5))
         elif isinstance(s, Box):
-            c = s.corners()
-            hull = c[[0, 2, 6, 4], :2] if s.label != "branch" else c[[0, 2, 6, 4], :2]
-            ax.add_patch(Polygon(hull, closed=True, facecolor=color, edgecolor="k", hatch=hatch,
-                                 alpha=0.8, lw=0.5))
-        if s.label not in ("wall",):
+            ax.add_patch(Polygon(s.corners()[[0, 2, 6, 4], :2], closed=True, facecolor=color,
+                                 edgecolor="k", hatch=hatch, alpha=0.8, lw=0.5))
+        if s.label != "wall":
             lo = s.corners().min(axis=0)
             ax.text(float(lo[0]), float(lo[1]) - 0.12, s.name or s.label, fontsize=6)
     trace = np.array([(t, rx, ry, ux, uy) for t, rx, ry, _, ux, uy, _ in result.trace]) \
