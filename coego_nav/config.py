@@ -65,13 +65,11 @@ def build(cls, table: Any, where: str):
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def load_toml_config(cls, path: str | Path | None, overrides: dict | None = None):
-    """Defaults of `cls`, updated from the TOML file at `path` (if any), then `overrides`
-    (a {section: {field: value}} dict, e.g. from command-line options)."""
+def read_toml(path: str | Path | None, overrides: dict | None = None) -> dict:
+    """The TOML file's table (empty for None), with `overrides` ({section: {field: value}},
+    or {field: value}) laid over it."""
     table: dict = {}
-    where = "defaults"
     if path is not None:
-        where = str(path)
         try:
             table = tomllib.loads(Path(path).read_text())
         except OSError as exc:
@@ -79,11 +77,21 @@ def load_toml_config(cls, path: str | Path | None, overrides: dict | None = None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     for section, values in (overrides or {}).items():
-        table.setdefault(section, {}).update(values)
+        if isinstance(values, dict) and isinstance(table.get(section, {}), dict):
+            table[section] = {**table.get(section, {}), **values}
+        else:
+            table[section] = values
+    return table
+
+
+def load_toml_config(cls, path: str | Path | None, overrides: dict | None = None):
+    """Defaults of `cls`, updated from the TOML file at `path` (if any), then `overrides`
+    (a {section: {field: value}} dict, e.g. from command-line options)."""
+    table = read_toml(path, overrides)
     try:
         return build(cls, table, "")
     except ConfigError as exc:
-        raise ConfigError(f"{where}: {str(exc).lstrip(': ')}") from None
+        raise ConfigError(f"{path or 'defaults'}: {str(exc).lstrip(': ')}") from None
 
 
 @dataclass

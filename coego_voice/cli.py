@@ -6,6 +6,9 @@ Example:
     coego sim --condition all --trials 5
     coego bench --json
     coego models list
+    coego daemon --record run.mcap
+    coego node human --config phone.toml
+    coego status
 """
 
 from __future__ import annotations
@@ -19,6 +22,9 @@ COMMANDS = {
     "sim": ("coego_voice.sim_cmd", "the hallway study in simulation, conditions compared"),
     "bench": ("coego_voice.bench", "latency figures against their targets (--json)"),
     "models": ("coego_voice.models_cmd", "the supported VLMs and where their weights are"),
+    "daemon": ("coego_voice.daemon.app:daemon_main", "every node in one process (the Go2 default)"),
+    "node": ("coego_voice.daemon.app:node_main", "one node (dog, human or voice) over Zenoh"),
+    "status": ("coego_voice.daemon.app:status_main", "the latest health of each node"),
 }
 
 
@@ -37,8 +43,9 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         print(f"coego: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(rest) or 0)
+    module_name, _, function = COMMANDS[name][0].partition(":")
+    entry = getattr(importlib.import_module(module_name), function or "main")
+    return int(entry(rest) or 0)
 
 
 if __name__ == "__main__":

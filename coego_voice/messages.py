@@ -84,6 +84,7 @@ class ArbiterEventKind(str, Enum):
     OVERRIDE_STARTED = "override_started"  # phone branch took over (brake or evade)
     OVERRIDE_ENDED = "override_ended"
     STALE_STOP = "stale_stop"  # no fresh input: robot holding an active zero command
+    ROBOT_LOST = "robot_lost"  # the dog node went silent: the user must stop on their own
     ESTOP = "estop"
     ESTOP_RELEASED = "estop_released"
 

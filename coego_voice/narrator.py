@@ -254,8 +254,9 @@ class Narrator:
             else:
                 key = "status:brake" if e.braking else "status:evade"
                 text = STATUS_PHRASES[key]
-        elif kind == ArbiterEventKind.STALE_STOP:
-            self.braking, key = True, "status:stale"
+        elif kind in (ArbiterEventKind.STALE_STOP, ArbiterEventKind.ROBOT_LOST):
+            self.braking = True
+            key = "status:stale" if kind == ArbiterEventKind.STALE_STOP else "status:robot_lost"
             text = STATUS_PHRASES[key]
             if self._stale_said:
                 return [Drop("stale stop already announced", text)]

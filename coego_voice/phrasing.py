@@ -122,6 +122,7 @@ STATUS_PHRASES = {
     "status:evade": "Careful, stepping around an obstacle.",
     "status:resume": "Going on.",
     "status:stale": "Camera lost, stopping.",
+    "status:robot_lost": "Stop. The robot is not responding.",
     "status:estop": "Emergency stop.",
     "status:blind": "Camera view blocked. Take care.",
     "status:clear": "Path clear.",

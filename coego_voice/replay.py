@@ -1,4 +1,5 @@
-"""`coego replay DIR`: run the whole voice loop over a folder of depth PNGs, frame by frame.
+"""`coego replay DIR|FILE.mcap`: run the whole voice loop over a folder of depth PNGs, or over
+the robot camera of a recording made with `coego daemon --record`, frame by frame.
 
 The folder holds depth PNGs (`uint16` millimetres) in `depth/` (or at its top level),
 optional colour images with the same stem in `color/` (.png or .jpg), and an intrinsics JSON
@@ -223,9 +224,12 @@ def add_loop_arguments(parser: argparse.ArgumentParser, default_out: str) -> Non
 
 def summarize(per_image: dict[str, list[dict]], loop) -> str:
     lines = []
+    quiet_ok = len(per_image) > 20  # a recording: only the frames where something happened
     for name, records in per_image.items():
         triggers = [r for r in records if r["event"] == "trigger"]
         spoken = [r["text"] for r in records if r["event"] == "speak"]
+        if quiet_ok and not triggers and not spoken:
+            continue
         where = (f"{triggers[0]['distance_m']:.2f} m {triggers[0]['side']}"
                  if triggers else "no trigger")
         lines.append(f"  {name}: {where:18s} {' | '.join(spoken)}")
@@ -255,7 +259,9 @@ def write_events(out: Path, per_image: dict[str, list[dict]]) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="coego replay", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folder", type=Path, help="folder of depth PNGs (+ color/, intrinsics)")
+    parser.add_argument("folder", type=Path, metavar="DIR|FILE.mcap",
+                        help="folder of depth PNGs (+ color/, intrinsics), or a recording "
+                             "made with --record")
     parser.add_argument("--intrinsics", type=Path, help="intrinsics JSON (default: found in DIR)")
     parser.add_argument("--fps", type=float, default=10.0, help="frame rate of the recording")
     parser.add_argument("--stills", action="store_true",
@@ -270,12 +276,23 @@ def main(argv=None) -> int:
                           args.hold)
 
 
+def open_replay(path: Path, intrinsics: Path | None = None):
+    """A folder of PNGs, or an MCAP recording made with `--record` (its robot camera)."""
+    if Path(path).suffix == ".mcap":
+        from coego_voice.daemon.recorder import McapReplaySource
+
+        if not Path(path).is_file():
+            raise ReplayError(f"{path}: no such file")
+        return McapReplaySource(path)
+    return FolderReplaySource(path, intrinsics)
+
+
 def run_and_report(command: str, args, folder: Path, intrinsics: Path | None = None,
                    stills: bool = False, hold: int | None = None) -> int:
     """Build the loop, replay `folder`, write events and audio, print the summary (the shared
     body of `coego replay` and `coego demo`). Returns the exit status."""
     try:
-        source = FolderReplaySource(folder, intrinsics)
+        source = open_replay(folder, intrinsics)
         clock = SimClock()
         loop = build_loop(args, clock, args.out)
     except (ReplayError, ConfigError, ValueError) as exc:

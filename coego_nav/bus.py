@@ -1,0 +1,223 @@
+"""The message bus: topics carrying encoded `wire` messages between nodes.
+
+`LocalBus` (one process, the default) delivers on the publisher's thread; `ZenohBus` rides on
+Eclipse Zenoh across processes and devices: peer mode, endpoints from config, multicast
+scouting off unless asked, user/password authentication and, through a Zenoh JSON5 file, TLS
+and access control. A subscriber's callback must be quick and must not raise: nodes queue what
+they receive and handle it on their own loop thread.
+
+Example:
+    >>> bus = LocalBus()
+    >>> got = []
+    >>> bus.subscribe("coego/cmd/**", lambda topic, data: got.append((topic, data)))
+    >>> bus.publish("coego/cmd/phone", b"x"); bus.publish("coego/narration", b"y")
+    >>> got
+    [('coego/cmd/phone', b'x')]
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from coego_nav.config import ConfigError, require
+
+log = logging.getLogger(__name__)
+
+Callback = Callable[[str, bytes], None]
+
+
+class Topics:
+    """Key expressions, under one prefix so that two robots on one network do not mix."""
+
+    def __init__(self, prefix: str = "coego"):
+        p = prefix.strip("/")
+        self.all = f"{p}/**"
+        self.estop = f"{p}/estop"
+        self.coverage = f"{p}/coverage"
+        self.hazard = f"{p}/hazard"
+        self.change = f"{p}/arbiter/change"
+        self.output = f"{p}/arbiter/output"
+        self.narration = f"{p}/narration"
+        self._p = p
+
+    def cmd(self, source: str = "*") -> str:
+        return f"{self._p}/cmd/{source}"
+
+    def health(self, node: str = "*") -> str:
+        return f"{self._p}/health/{node}"
+
+    def depth(self, camera: str) -> str:
+        return f"{self._p}/depth/{camera}"
+
+    def color(self, camera: str) -> str:
+        return f"{self._p}/color/{camera}"
+
+
+def matches(pattern: str, topic: str) -> bool:
+    """Zenoh-style matching for the forms we use: exact, `a/*` (one chunk), `a/**` (any)."""
+    p, t = pattern.split("/"), topic.split("/")
+    for i, chunk in enumerate(p):
+        if chunk == "**":
+            return True
+        if i >= len(t) or (chunk != "*" and chunk != t[i]):
+            return False
+    return len(p) == len(t)
+
+
+class Bus(ABC):
+    """Publish bytes on a topic; subscribe a callback to a pattern."""
+
+    @abstractmethod
+    def publish(self, topic: str, data: bytes) -> None: ...
+
+    @abstractmethod
+    def subscribe(self, pattern: str, callback: Callback) -> None: ...
+
+    def close(self) -> None:
+        """Release the transport."""
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class LocalBus(Bus):
+    """In-process delivery, synchronous, on the publisher's thread."""
+
+    def __init__(self) -> None:
+        self._subs: list[tuple[str, Callback]] = []
+        self._lock = threading.Lock()
+
+    def publish(self, topic: str, data: bytes) -> None:
+        with self._lock:
+            subs = [cb for pattern, cb in self._subs if matches(pattern, topic)]
+        for callback in subs:
+            try:
+                callback(topic, data)
+            except Exception:  # a subscriber's bug must not reach the publisher's loop
+                log.exception("subscriber of %s failed", topic)
+
+    def subscribe(self, pattern: str, callback: Callback) -> None:
+        with self._lock:
+            self._subs.append((pattern, callback))
+
+
+@dataclass
+class BusConfig:
+    """`[bus]`: which transport, and for Zenoh how to reach and authenticate to the others."""
+
+    type: str = "local"  # local | zenoh
+    prefix: str = "coego"
+    mode: str = "peer"  # peer | client
+    listen: list[str] = field(default_factory=list)  # e.g. ["tcp/0.0.0.0:7447"]
+    connect: list[str] = field(default_factory=list)  # e.g. ["tcp/192.168.123.18:7447"]
+    multicast_scouting: bool = False
+    user: str = ""  # Zenoh usrpwd authentication: our user name ...
+    password_env: str = "COEGO_BUS_PASSWORD"  # ... and the variable holding its password
+    dictionary_file: str = ""  # user:password lines this node accepts from others
+    zenoh_config: str = ""  # a Zenoh JSON5 file (TLS, access control), applied first
+    key_file: str = ""  # shared secret: messages are HMAC-tagged and checked
+    max_age_s: float = 0.5  # a message later than this is stale
+
+    def __post_init__(self) -> None:
+        require(self.type in ("local", "zenoh"), "bus.type",
+                f"must be local or zenoh, got {self.type!r}")
+        require(self.mode in ("peer", "client"), "bus.mode",
+                f"must be peer or client, got {self.mode!r}")
+        require(isinstance(self.prefix, str) and self.prefix.strip("/") != "", "bus.prefix",
+                "must be a non-empty key prefix")
+        for name in ("listen", "connect"):
+            value = getattr(self, name)
+            require(isinstance(value, list) and all(isinstance(e, str) and "/" in e
+                                                    for e in value),
+                    f"bus.{name}", f"must be a list of Zenoh endpoints like "
+                                   f"'tcp/127.0.0.1:7447', got {value!r}")
+        for name in ("dictionary_file", "zenoh_config", "key_file"):
+            path = getattr(self, name)
+            require(not path or Path(path).is_file(), f"bus.{name}", f"no such file: {path}")
+        require(self.max_age_s > 0, "bus.max_age_s", "must be > 0")
+
+    def key(self) -> bytes | None:
+        """The HMAC key, if one is configured (the file's bytes, stripped)."""
+        if not self.key_file:
+            return None
+        key = Path(self.key_file).read_bytes().strip()
+        require(len(key) >= 16, "bus.key_file", "the key must be at least 16 bytes")
+        return key
+
+
+def make_bus(cfg: BusConfig) -> Bus:
+    """The configured transport; a missing Zenoh gives one line naming the extra."""
+    return LocalBus() if cfg.type == "local" else ZenohBus(cfg)
+
+
+class ZenohBus(Bus):
+    """Eclipse Zenoh: one session; `publish` puts, `subscribe` declares a subscriber."""
+
+    def __init__(self, cfg: BusConfig):
+        try:
+            import zenoh
+        except ImportError:
+            raise ConfigError("bus.type = 'zenoh' needs Eclipse Zenoh: "
+                              "pip install 'coego[zenoh]'") from None
+        self.cfg = cfg
+        self._zenoh = zenoh
+        self.session = zenoh.open(zenoh_config(cfg))
+        self._publishers: dict[str, object] = {}
+        self._subscribers: list[object] = []
+        self._lock = threading.Lock()
+
+    def publish(self, topic: str, data: bytes) -> None:
+        with self._lock:
+            pub = self._publishers.get(topic)
+            if pub is None:
+                pub = self._publishers[topic] = self.session.declare_publisher(topic)
+        pub.put(data)
+
+    def subscribe(self, pattern: str, callback: Callback) -> None:
+        def on_sample(sample) -> None:
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception:
+                log.exception("subscriber of %s failed", pattern)
+
+        self._subscribers.append(self.session.declare_subscriber(pattern, on_sample))
+
+    def close(self) -> None:
+        try:
+            self.session.close()
+        except Exception as exc:  # closing twice, or a session already torn down
+            log.debug("zenoh close: %s", exc)
+
+
+def zenoh_config(cfg: BusConfig):
+    """A `zenoh.Config` from ours: the JSON5 file first, then our keys on top."""
+    import zenoh
+
+    conf = zenoh.Config.from_file(cfg.zenoh_config) if cfg.zenoh_config else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(cfg.mode))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    if cfg.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    if cfg.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    auth: dict = {}
+    if cfg.user:
+        password = os.environ.get(cfg.password_env, "")
+        require(password != "", "bus.user",
+                f"user {cfg.user!r} is set but ${cfg.password_env} (its password) is empty")
+        auth.update(user=cfg.user, password=password)
+    if cfg.dictionary_file:
+        auth["dictionary_file"] = cfg.dictionary_file
+    if auth:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    return conf

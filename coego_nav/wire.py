@@ -1,0 +1,407 @@
+"""The bus's wire format: one versioned msgspec schema per message, MessagePack-encoded, with
+an optional HMAC tag, and a decoder that rejects what does not fit without ever raising.
+
+Each message carries the same header: schema version `v`, the `sender`'s name, a per
+(sender, kind) sequence number `seq` (reset when the sender restarts, which `boot` tells) and
+the sender's monotonic `stamp`. Remote clocks are not trusted: the decoder learns each
+sender's clock offset as the smallest `received - stamp` seen (latency plus offset) and calls
+a message stale when it arrives `max_age_s` later than that. Rejections (wrong version or type,
+NaN/inf, out-of-range values, a bad or missing tag, stale, repeated or reordered sequence
+numbers) are counted by reason and logged, rate-limited.
+Replays across a sender's restart are the transport's to stop (Zenoh authentication, TLS).
+
+Example:
+    >>> enc, dec = Encoder("phone"), Decoder()
+    >>> data = enc.encode(Command(source="phone", vx=0.0, vy=0.0, wz=0.0, active=True))
+    >>> msg = dec.decode(data, received=0.0)
+    >>> type(msg).__name__, msg.seq, dec.decode(data, received=0.0), dict(dec.rejected)
+    ('Command', 1, None, {'repeated': 1})
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import logging
+import math
+import secrets
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Union
+
+import msgspec
+
+log = logging.getLogger(__name__)
+
+VERSION = 1
+TAG_BYTES = 16
+MAX_SPEED = 3.0  # m/s: the Go2 cannot go faster; anything above is corrupt or hostile
+MAX_TURN = 6.0  # rad/s
+MAX_TEXT = 500
+MAX_PIXELS = 4096 * 4096
+
+
+class _Header(msgspec.Struct, array_like=True, tag_field="t", kw_only=True):
+    """Encoded as `[tag, *body, v, sender, boot, seq, stamp]` (keyword fields go last)."""
+
+    v: int = VERSION
+    sender: str = ""
+    boot: int = 0  # random per sender start: a restarted sender numbers from 1 again
+    seq: int = 0
+    stamp: float = 0.0
+
+
+class Hazard(msgspec.Struct, array_like=True, kw_only=True):
+    """The phone's nearest obstacle in the user's body corridor (see `HumanHazard`)."""
+
+    distance: float
+    bearing_deg: float
+    height: float
+    band: str
+    ttc_s: float  # inf: standing still
+    point: tuple[float, float, float]
+    cluster_px: int = 0
+
+
+class Command(_Header, tag="cmd"):
+    """A velocity command for the arbiter, in F_R."""
+
+    source: str
+    vx: float
+    vy: float
+    wz: float
+    active: bool = True
+    reason: str = ""
+    hazard: Hazard | None = None
+
+
+class Estop(_Header, tag="estop"):
+    """An e-stop message; each one is also its heartbeat."""
+
+    engaged: bool
+
+
+class Coverage(_Header, tag="coverage"):
+    """The phone lost (or regained) sight of head height."""
+
+    lost: bool
+    pitch_deg: float
+
+
+class HazardReport(_Header, tag="hazard"):
+    """A hazard for the narrator and the logs (phone: human frame; robot: F_R)."""
+
+    origin: str  # phone | robot
+    hazard: Hazard
+
+
+class ArbiterChange(_Header, tag="change"):
+    """The arbiter's selected source changed."""
+
+    previous: str
+    selected: str
+    reason: str
+    braking: bool
+    detail: str = ""
+    hazard: Hazard | None = None
+
+
+class RobotOutput(_Header, tag="out"):
+    """What the arbiter sent to the robot this tick."""
+
+    vx: float
+    vy: float
+    wz: float
+    selected: str
+    braking: bool
+
+
+class Narration(_Header, tag="say"):
+    """A sentence the voice spoke (or is about to)."""
+
+    text: str
+    priority: int
+    reason: str = ""
+
+
+class Depth(_Header, tag="depth"):
+    """A depth image in our schema: z16 (uint16, `depth_scale` m per unit) or f32 metres,
+    row-major, with its intrinsics and, for phones, gravity in its optical frame."""
+
+    frame_id: str
+    encoding: str  # z16 | f32
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    data: bytes
+    depth_scale: float = 0.001
+    gravity: tuple[float, float, float] | None = None
+
+
+class Color(_Header, tag="color"):
+    """A colour image, JPEG-compressed."""
+
+    frame_id: str
+    format: str  # jpeg | png
+    data: bytes
+
+
+class Health(_Header, tag="health"):
+    """A node's state at 1 Hz: what `coego status` prints."""
+
+    node: str
+    uptime_s: float
+    sources: dict[str, dict[str, float]] = {}  # name -> rate_hz, age_s, frames, dropped
+    rejected: dict[str, int] = {}
+    selected: str = ""
+    vlm_latency_ms: float = -1.0
+    loop_ms: dict[str, float] = {}  # p50 / p99 / max of the node's loop
+    rss_mb: float = 0.0
+    notes: list[str] = []
+
+
+Message = Union[Command, Estop, Coverage, HazardReport, ArbiterChange, RobotOutput, Narration,
+                Depth, Color, Health]
+KINDS = {cls.__struct_config__.tag: cls for cls in Message.__args__}
+
+
+class Encoder:
+    """Encodes messages for one sender: fills the header, numbers each kind, tags if keyed."""
+
+    def __init__(self, sender: str, key: bytes | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.sender = sender
+        self.key = key
+        self.clock = clock
+        self._seq: Counter[str] = Counter()
+        self.boot = secrets.randbits(31) + 1
+        self._encoder = msgspec.msgpack.Encoder()
+
+    def encode(self, msg: Message) -> bytes:
+        kind = msg.__struct_config__.tag
+        self._seq[kind] += 1
+        msg.v, msg.sender, msg.boot, msg.seq = VERSION, self.sender, self.boot, self._seq[kind]
+        if not msg.stamp:
+            msg.stamp = self.clock()
+        data = self._encoder.encode(msg)
+        return data + sign(self.key, data) if self.key else data
+
+
+def sign(key: bytes, data: bytes) -> bytes:
+    return hmac.new(key, data, hashlib.sha256).digest()[:TAG_BYTES]
+
+
+class Rejected(ValueError):
+    """Why a message was dropped; `reason` is the counter's key."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _check_hazard(h: Hazard | None) -> None:
+    if h is None:
+        return
+    if not (_finite(h.distance, h.bearing_deg, h.height, *h.point) and h.distance >= 0
+            and not math.isnan(h.ttc_s) and h.ttc_s >= 0):
+        raise Rejected("non_finite", "hazard with NaN/inf or negative distance")
+    if h.band not in ("legs", "torso", "head"):
+        raise Rejected("out_of_range", f"hazard band {h.band!r}")
+
+
+def check(msg: Message) -> None:
+    """Raise `Rejected` unless the message's values are usable."""
+    if msg.v != VERSION:
+        raise Rejected("version", f"schema version {msg.v}, expected {VERSION}")
+    if not math.isfinite(msg.stamp):
+        raise Rejected("non_finite", "stamp")
+    if isinstance(msg, (Command, RobotOutput)):
+        if not _finite(msg.vx, msg.vy, msg.wz):
+            raise Rejected("non_finite", f"velocity ({msg.vx}, {msg.vy}, {msg.wz})")
+        if abs(msg.vx) > MAX_SPEED or abs(msg.vy) > MAX_SPEED or abs(msg.wz) > MAX_TURN:
+            raise Rejected("out_of_range", f"velocity ({msg.vx:.2f}, {msg.vy:.2f}, {msg.wz:.2f})"
+                                           f" beyond {MAX_SPEED} m/s, {MAX_TURN} rad/s")
+    if isinstance(msg, (Command, ArbiterChange)):
+        _check_hazard(msg.hazard)
+    elif isinstance(msg, HazardReport):
+        _check_hazard(msg.hazard)
+    elif isinstance(msg, Coverage) and not _finite(msg.pitch_deg):
+        raise Rejected("non_finite", "coverage pitch")
+    elif isinstance(msg, Narration) and len(msg.text) > MAX_TEXT:
+        raise Rejected("out_of_range", f"narration of {len(msg.text)} characters")
+    elif isinstance(msg, Depth):
+        _check_depth(msg)
+
+
+def _check_depth(msg: Depth) -> None:
+    if msg.encoding not in ("z16", "f32"):
+        raise Rejected("out_of_range", f"depth encoding {msg.encoding!r}")
+    if not (0 < msg.width and 0 < msg.height and msg.width * msg.height <= MAX_PIXELS):
+        raise Rejected("out_of_range", f"depth size {msg.width}x{msg.height}")
+    itemsize = 2 if msg.encoding == "z16" else 4
+    if len(msg.data) != msg.width * msg.height * itemsize:
+        raise Rejected("malformed", f"{len(msg.data)} bytes for {msg.width}x{msg.height} "
+                                    f"{msg.encoding}")
+    if not (_finite(msg.fx, msg.fy, msg.cx, msg.cy, msg.depth_scale) and msg.fx > 0
+            and msg.fy > 0 and msg.depth_scale > 0):
+        raise Rejected("non_finite", "depth intrinsics or scale")
+    if msg.gravity is not None and not _finite(*msg.gravity):
+        raise Rejected("non_finite", "gravity")
+
+
+def _foreign_version(data: bytes) -> bool:
+    """True when a message that did not fit our schema says it is of another version (the
+    header is the last five items of the array, whatever a later version adds before it)."""
+    try:
+        raw = msgspec.msgpack.decode(data)
+    except msgspec.DecodeError:
+        return False
+    return (isinstance(raw, list) and len(raw) >= 6 and isinstance(raw[-5], int)
+            and raw[-5] != VERSION)
+
+
+class Decoder:
+    """Decodes and vets incoming messages. `decode` returns the message or None (counted in
+    `rejected[reason]`); it never raises. One decoder per receiving node."""
+
+    def __init__(self, key: bytes | None = None, max_age_s: float = 0.5,
+                 clock: Callable[[], float] = time.monotonic, log_every_s: float = 5.0):
+        self.key = key
+        self.max_age_s = max_age_s
+        self.clock = clock
+        self.rejected: Counter[str] = Counter()
+        self.accepted = 0
+        self._decoder = msgspec.msgpack.Decoder(Message)
+        self._last_seq: dict[tuple[str, str], int] = {}
+        self._offset: dict[str, float] = {}
+        self._boot: dict[str, int] = {}
+        self._log_every_s = log_every_s
+        self._logged_at: dict[str, float] = {}
+
+    def decode(self, data: bytes, received: float | None = None) -> Message | None:
+        now = self.clock() if received is None else received
+        try:
+            msg = self._vet(data, now)
+        except Rejected as exc:
+            self._reject(exc.reason, str(exc), now)
+            return None
+        self.accepted += 1
+        return msg
+
+    def _vet(self, data: bytes, now: float) -> Message:
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise Rejected("malformed", f"payload is {type(data).__name__}, not bytes")
+        data = bytes(data)
+        if self.key is not None:
+            body, tag = data[:-TAG_BYTES], data[-TAG_BYTES:]
+            if len(data) <= TAG_BYTES or not hmac.compare_digest(sign(self.key, body), tag):
+                raise Rejected("bad_signature", "missing or wrong HMAC tag (forged?)")
+            data = body
+        try:
+            msg = self._decoder.decode(data)
+        except msgspec.ValidationError as exc:
+            raise Rejected("version" if _foreign_version(data) else "schema", str(exc)) from None
+        except msgspec.DecodeError as exc:
+            raise Rejected("malformed", str(exc)) from None
+        check(msg)
+        self._check_order(msg, now)
+        return msg
+
+    def _check_order(self, msg: Message, now: float) -> None:
+        kind = msg.__struct_config__.tag
+        if self._boot.setdefault(msg.sender, msg.boot) != msg.boot:
+            self.forget(msg.sender)  # restarted: new numbering, maybe a new clock
+            self._boot[msg.sender] = msg.boot
+        key = (msg.sender, kind)
+        last = self._last_seq.get(key)
+        if last is not None and msg.seq <= last:
+            raise Rejected("repeated", f"{msg.sender}/{kind} seq {msg.seq} after {last}")
+        offset = now - msg.stamp
+        best = min(self._offset.get(msg.sender, offset), offset)
+        self._offset[msg.sender] = best
+        late = offset - best
+        self._last_seq[key] = msg.seq
+        if late > self.max_age_s:
+            raise Rejected("stale", f"{msg.sender}/{kind} seq {msg.seq} {late:.3f} s late")
+
+    def forget(self, sender: str) -> None:
+        """A restarted sender counts from 1 again and has a new clock."""
+        self._offset.pop(sender, None)
+        for key in [k for k in self._last_seq if k[0] == sender]:
+            del self._last_seq[key]
+
+    def _reject(self, reason: str, detail: str, now: float) -> None:
+        self.rejected[reason] += 1
+        if now - self._logged_at.get(reason, -math.inf) >= self._log_every_s:
+            self._logged_at[reason] = now
+            log.warning("rejected message (%s; %d so far): %s", reason, self.rejected[reason],
+                        detail)
+
+
+# -- to and from the in-process types --------------------------------------------------------
+def hazard_to_wire(h) -> Hazard | None:
+    """A `HumanHazard` (or None) in wire form."""
+    if h is None:
+        return None
+    return Hazard(distance=h.distance, bearing_deg=h.bearing_deg, height=h.height, band=h.band,
+                  ttc_s=h.ttc_s, point=tuple(h.point_user), cluster_px=h.cluster_px)
+
+
+def hazard_from_wire(h: Hazard | None, stamp: float):
+    from coego_nav.messages import HumanHazard
+
+    if h is None:
+        return None
+    return HumanHazard(stamp, h.distance, h.bearing_deg, h.height, h.band, h.ttc_s,
+                       tuple(h.point), h.cluster_px)
+
+
+def command_to_wire(cmd) -> Command:
+    """A `VelocityCommand` in wire form (the header is filled by the encoder)."""
+    t = cmd.twist
+    return Command(source=cmd.source, vx=t.vx, vy=t.vy, wz=t.wz, active=cmd.active,
+                   reason=cmd.reason, hazard=hazard_to_wire(cmd.hazard))
+
+
+def command_from_wire(msg: Command, received: float):
+    """The arbiter's view of a remote command: stamped with its receipt time, since the
+    sender's clock is not ours (the decoder has already ordered it by sequence number)."""
+    from coego_nav.messages import Twist, VelocityCommand
+
+    return VelocityCommand(received, msg.source, Twist(msg.vx, msg.vy, msg.wz), msg.active,
+                           msg.reason, hazard_from_wire(msg.hazard, received))
+
+
+def frame_to_wire(frame, gravity=None) -> Depth:
+    """A `DepthFrame` in our depth schema."""
+    import numpy as np
+
+    k = frame.intrinsics
+    data = frame.data
+    encoding = "z16" if data.dtype == np.uint16 else "f32"
+    return Depth(frame_id=frame.frame_id, encoding=encoding, width=k.width, height=k.height,
+                 fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy,
+                 data=np.ascontiguousarray(data).tobytes(), depth_scale=frame.depth_scale,
+                 gravity=None if gravity is None else tuple(float(g) for g in gravity))
+
+
+def frame_from_wire(msg: Depth, received: float):
+    """A `DepthFrame` (validated) from a depth message; raises `DepthFrameError`."""
+    import numpy as np
+
+    from coego_nav.depth import DepthFrame
+    from coego_nav.geometry import Intrinsics
+
+    dtype = np.uint16 if msg.encoding == "z16" else np.float32
+    data = np.frombuffer(msg.data, dtype).reshape(msg.height, msg.width)
+    k = Intrinsics(msg.fx, msg.fy, msg.cx, msg.cy, msg.width, msg.height)
+    return DepthFrame.from_array(data, k, received, frame_id=msg.frame_id,
+                                 depth_scale=msg.depth_scale)

@@ -1,0 +1,208 @@
+"""`coego daemon` / `coego node` configuration: which camera, which robot, which bus.
+
+Cameras and robots are chosen by `type = "..."` in their TOML table; each type has its own
+typed dataclass, validated like the rest of the configuration (unknown keys are errors).
+
+Example:
+    >>> cfg = load_daemon_config(None, {"robot": {"type": "go2", "interface": "eth0"}})
+    >>> cfg.robot_camera.type, type(cfg.robot).__name__, cfg.bus.type
+    ('sim', 'Go2Config', 'local')
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from coego_nav.bus import BusConfig
+from coego_nav.config import ConfigError, build, positive, read_toml, require
+from coego_voice.config import VoiceConfig
+
+
+# -- cameras -----------------------------------------------------------------------------------
+@dataclass
+class SimCameraConfig:
+    """The simulator's mock camera, standing still in a scene (for tests and dry runs)."""
+
+    type: str = "sim"
+    scene: str = "hallway"  # "hallway" (seeded) or a scene TOML/JSON file
+    seed: int = 0
+    x: float = 0.6  # the body's pose in the scene
+    y: float = 0.0
+    yaw_deg: float = 0.0
+    height: float = 0.4  # robot: camera height; phone: chest height
+    rate_hz: float = 15.0
+    stop_after_s: float = 0.0  # > 0: the camera "unplugs" after this long (fault injection)
+
+    def __post_init__(self) -> None:
+        positive("camera", self, "height", "rate_hz")
+
+
+@dataclass
+class RealSenseConfig:
+    """An Intel RealSense D4xx through pyrealsense2 (or a `.bag` played through its SDK)."""
+
+    type: str = "realsense"
+    serial: str = ""  # empty: the first device found
+    width: int = 848
+    height: int = 480
+    fps: int = 30
+    align_to_color: bool = True
+    color: bool = True
+    bag: str = ""  # play this recording instead of a live device
+    timeout_ms: int = 1000
+    reconnect_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive("realsense", self, "width", "height", "fps", "timeout_ms", "reconnect_s")
+        require(not self.bag or Path(self.bag).is_file(), "realsense.bag",
+                f"no such file: {self.bag}")
+
+
+@dataclass
+class Record3DConfig:
+    """The iPhone's LiDAR through the Record3D app, over USB."""
+
+    type: str = "record3d"
+    device_index: int = 0
+    timeout_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(self.device_index >= 0, "record3d.device_index", "must be >= 0")
+        positive("record3d", self, "timeout_s")
+
+
+@dataclass
+class BusDepthConfig:
+    """Depth frames in our schema from a bus topic (a phone app, or another node)."""
+
+    type: str = "bus"
+    camera: str = "phone"  # the topic is <prefix>/depth/<camera>
+    timeout_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive("bus camera", self, "timeout_s")
+
+
+@dataclass
+class ReplayConfig:
+    """A folder of depth PNGs (the voice core's format) or an MCAP recording."""
+
+    type: str = "replay"
+    path: str = ""
+    camera: str = "robot"  # MCAP: which recorded camera
+    rate_hz: float = 10.0
+    loop: bool = False
+
+    def __post_init__(self) -> None:
+        require(Path(self.path).exists(), "replay.path", f"no such file or folder: {self.path!r}")
+        positive("replay", self, "rate_hz")
+
+
+CAMERA_TYPES = {c.type: c for c in (SimCameraConfig, RealSenseConfig, Record3DConfig,
+                                    BusDepthConfig, ReplayConfig)}
+
+
+# -- robots ------------------------------------------------------------------------------------
+@dataclass
+class DryRunConfig:
+    """A robot that only logs what it would do."""
+
+    type: str = "dry_run"
+
+
+@dataclass
+class Go2Config:
+    """The Unitree Go2 through unitree_sdk2py's SportClient."""
+
+    type: str = "go2"
+    interface: str = "eth0"  # the network interface facing the robot
+    domain_id: int = 0
+    rpc_timeout_s: float = 10.0
+    damp_on_exit: bool = False  # StopMove always; Damp lowers the robot (only when lying safe)
+
+    def __post_init__(self) -> None:
+        require(bool(self.interface), "go2.interface", "must name a network interface")
+        positive("go2", self, "rpc_timeout_s")
+
+
+@dataclass
+class SimRobotConfig:
+    """The simulator's robot body; with a sim robot camera, the camera rides on it."""
+
+    type: str = "sim"
+
+
+ROBOT_TYPES = {c.type: c for c in (DryRunConfig, Go2Config, SimRobotConfig)}
+
+
+@dataclass
+class WatchdogConfig:
+    """`[watchdog]`: when the robot is stopped behind the loop's back."""
+
+    command_timeout_s: float = 0.25  # no command sent for this long -> StopMove
+    startup_timeout_s: float = 10.0  # waiting for fresh sensor data before any motion
+    sensor_fresh_s: float = 0.5  # a camera frame younger than this counts as fresh
+
+    def __post_init__(self) -> None:
+        positive("watchdog", self, "command_timeout_s", "startup_timeout_s", "sensor_fresh_s")
+
+
+@dataclass
+class HealthConfig:
+    """`[health]`: the 1 Hz health message, and the file `coego status` reads locally."""
+
+    period_s: float = 1.0
+    file: str = "/tmp/coego-health-{node}.json"  # {node}: dog, human or voice
+    heartbeat_timeout_s: float = 1.5  # a peer node's health older than this: it is gone
+
+    def __post_init__(self) -> None:
+        positive("health", self, "period_s", "heartbeat_timeout_s")
+
+
+@dataclass
+class DaemonConfig:
+    """Everything `coego daemon` and `coego node` need."""
+
+    voice: VoiceConfig = field(default_factory=VoiceConfig)
+    bus: BusConfig = field(default_factory=BusConfig)
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    health: HealthConfig = field(default_factory=HealthConfig)
+    robot_camera: object = field(default_factory=SimCameraConfig)
+    phone_camera: object = field(default_factory=lambda: SimCameraConfig(height=1.3,
+                                                                         rate_hz=30.0))
+    voice_camera: object = field(default_factory=lambda: BusDepthConfig(camera="robot"))
+    robot: object = field(default_factory=DryRunConfig)
+    rate_hz: float = 50.0  # the arbiter's tick, and the rate of Move commands
+    goal_x: float = 3.0  # F_R goal the APF pulls toward (the leash direction)
+    goal_y: float = 0.0
+    publish_robot_depth_every: int = 2  # robot frames published for the voice node (0: none)
+
+    def __post_init__(self) -> None:
+        positive("daemon", self, "rate_hz")
+        require(self.publish_robot_depth_every >= 0, "publish_robot_depth_every", "must be >= 0")
+
+
+def _typed(table, registry: dict, where: str):
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: must be a table with a type")
+    kind = table.get("type", next(iter(registry)))
+    require(kind in registry, f"{where}.type", f"unknown type {kind!r}; known: {sorted(registry)}")
+    return build(registry[kind], table, where)
+
+
+def load_daemon_config(path: str | Path | None, overrides: dict | None = None) -> DaemonConfig:
+    """Defaults, updated from the TOML file (if any), then `overrides` ({section: {k: v}})."""
+    table = read_toml(path, overrides)
+    where = path or "defaults"
+    typed = {"robot_camera": CAMERA_TYPES, "phone_camera": CAMERA_TYPES,
+             "voice_camera": CAMERA_TYPES, "robot": ROBOT_TYPES}
+    try:
+        chosen = {key: _typed(table.pop(key), registry, key)
+                  for key, registry in typed.items() if key in table}
+        cfg = build(DaemonConfig, table, "")
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {str(exc).lstrip(': ')}") from None
+    for key, value in chosen.items():
+        setattr(cfg, key, value)
+    return cfg

@@ -1,0 +1,367 @@
+"""The three nodes, one per device, and how they run: alone (`coego node dog|human|voice`,
+over Zenoh) or together on the in-process bus (`coego daemon`, the default on the Go2).
+
+- dog (Go2 compute unit): robot camera -> robot branch (v_APF) -> arbiter, which also takes
+  the phone's and teleop's commands and the e-stop from the bus -> collision guard -> driver
+  (start-up gate, watchdog, StopMove on exit). Publishes its commands, the arbiter's changes
+  and output, and (every n-th) robot depth frame for the voice node.
+- human (the phone side): phone camera + gravity -> phone branch -> brake/evade commands,
+  hazards and coverage. A lost phone camera is reported as lost coverage (the dog slows).
+- voice: depth frames -> the voice loop (trigger, narration, TTS); the arbiter's changes and
+  the coverage state keep speech coherent with motion; a dog node that stops publishing its
+  health is announced ("Stop. The robot is not responding.") once.
+
+Each node queues what the bus delivers and handles it on its own loop thread; everything a
+node receives goes through one `wire.Decoder`, which counts what it rejects.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+from coego_nav.arbiter import Arbiter
+from coego_nav.bus import Bus, Topics
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
+from coego_nav.reactive import PhoneBranch
+from coego_nav.robot_branch import RobotBranch
+from coego_nav.safety import guard
+from coego_nav.wire import (
+    ArbiterChange, Color, Command, Coverage, Decoder, Encoder, Estop, HazardReport, Health,
+    Narration, RobotOutput, command_from_wire, command_to_wire, frame_to_wire, hazard_from_wire,
+    hazard_to_wire,
+)
+from coego_voice.daemon.config import DaemonConfig
+from coego_voice.daemon.health import LoopTimer, rss_mb, write_health_file
+from coego_voice.daemon.robots import Driver, Robot
+from coego_voice.daemon.sources import SourceReader
+from coego_voice.guide import to_arbiter_event
+from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+
+log = logging.getLogger(__name__)
+
+class Node:
+    """What every node has: a role, the bus, an encoder, a decoder and an inbox."""
+
+    role = "node"
+
+    def __init__(self, cfg: DaemonConfig, bus: Bus, clock: Callable[[], float] = time.monotonic):
+        self.cfg = cfg
+        self.bus = bus
+        self.clock = clock
+        self.topics = Topics(cfg.bus.prefix)
+        key = cfg.bus.key()
+        self.encoder = Encoder(self.role, key, clock)
+        self.decoder = Decoder(key, cfg.bus.max_age_s, clock)
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.readers: dict[str, SourceReader] = {}
+        self.timer = LoopTimer()
+        self.started = clock()
+        self.peers: dict[str, float] = {}  # node -> receipt time of its last health
+        self.notes: list[str] = []
+        self._health_at = -math.inf
+        self.listen(self.topics.health("*"))
+
+    def listen(self, pattern: str) -> None:
+        self.bus.subscribe(pattern, lambda topic, data: self.inbox.put((topic, data,
+                                                                        self.clock())))
+
+    def publish(self, topic: str, msg) -> None:
+        try:
+            self.bus.publish(topic, self.encoder.encode(msg))
+        except Exception as exc:  # a transport hiccup must not stop the loop
+            log.error("publish on %s failed: %s", topic, exc)
+
+    def drain(self) -> list[tuple[object, float]]:
+        """Decoded messages from the inbox with their receipt times (peer health noted)."""
+        out = []
+        while True:
+            try:
+                topic, data, received = self.inbox.get_nowait()
+            except queue.Empty:
+                return out
+            msg = self.decoder.decode(data, received)
+            if msg is None or msg.sender == self.role:
+                continue
+            if isinstance(msg, Health):
+                self.peers[msg.node] = received
+            out.append((msg, received))
+
+    def step(self, now: float) -> None:
+        raise NotImplementedError
+
+    def health(self, now: float) -> Health:
+        return Health(node=self.role, uptime_s=round(now - self.started, 1),
+                      sources={name: r.stats() for name, r in self.readers.items()},
+                      rejected=dict(self.decoder.rejected), loop_ms=self.timer.summary(),
+                      rss_mb=rss_mb(), notes=list(self.notes[-5:]))
+
+    def maybe_health(self, now: float) -> None:
+        if now - self._health_at < self.cfg.health.period_s:
+            return
+        self._health_at = now
+        h = self.health(now)
+        self.publish(self.topics.health(self.role), h)
+        write_health_file(self.cfg.health.file, self.role, health_dict(h))
+
+    def start(self) -> None:
+        for reader in self.readers.values():
+            if not reader.started:
+                reader.start()
+
+    def close(self) -> None:
+        for reader in self.readers.values():
+            reader.stop()
+
+
+def health_dict(h: Health) -> dict:
+    import msgspec
+
+    out = {f: getattr(h, f) for f in h.__struct_fields__}
+    return msgspec.to_builtins(out)
+
+
+class DogNode(Node):
+    """Robot camera, robot branch, arbiter, collision guard, driver."""
+
+    role = "dog"
+
+    def __init__(self, cfg: DaemonConfig, bus: Bus, camera, robot: Robot,
+                 clock: Callable[[], float] = time.monotonic):
+        super().__init__(cfg, bus, clock)
+        nav = cfg.voice.nav
+        self.readers["robot"] = SourceReader(camera, clock=clock)
+        self.branch = RobotBranch(nav, cfg.voice.mount.to_mount())
+        self.arbiter = Arbiter(nav.arbiter, clock)
+        self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
+        self.goal = (cfg.goal_x, cfg.goal_y)
+        self.remote_sources = set(nav.arbiter.inputs) - {"apf"}
+        self.was_ready = False
+        self.frames = 0
+        self._last_output = (0.0, 0.0, 0.0)
+        self._last_frame_at: float | None = None
+        for pattern in (self.topics.cmd("*"), self.topics.estop, self.topics.coverage):
+            self.listen(pattern)
+
+    def _handle(self, msg, received: float) -> None:
+        if isinstance(msg, Command):
+            if msg.source not in self.remote_sources:
+                self.decoder.rejected["foreign_source"] += 1  # nobody else may speak as apf
+                return
+            self.arbiter.submit(command_from_wire(msg, received), received)
+        elif isinstance(msg, Estop):
+            self.arbiter.estop(msg.engaged, received)
+        elif isinstance(msg, Coverage):
+            cap = self.cfg.voice.nav.reactive.coverage_speed_cap if msg.lost else 1.0
+            self.arbiter.set_speed_cap(cap)
+
+    def _motion(self, now: float) -> tuple[float, float, float]:
+        """Dead reckoning of what was commanded since the last frame (the sport client gives
+        no odometry here): shifts the costmap's memory with the robot."""
+        if self._last_frame_at is None:
+            self._last_frame_at = now
+            return 0.0, 0.0, 0.0
+        dt, self._last_frame_at = min(0.5, now - self._last_frame_at), now
+        vx, vy, wz = self._last_output
+        return vx * dt, vy * dt, wz * dt
+
+    def step(self, now: float) -> None:
+        for msg, received in self.drain():
+            self._handle(msg, received)
+        reader = self.readers["robot"]
+        frame = reader.take()
+        if frame is not None:
+            self.frames += 1
+            step = self.branch.process(frame.depth, self.goal, self._motion(now))
+            self.arbiter.submit(step.command, now)
+            self.publish(self.topics.cmd("apf"), command_to_wire(step.command))
+            every = self.cfg.publish_robot_depth_every
+            if every and self.frames % every == 0:
+                if frame.color is not None:  # first: the receiver pairs it with the depth
+                    self._publish_color(frame.color)
+                self.publish(self.topics.depth("robot"), frame_to_wire(frame.depth))
+        ready = reader.age(now) <= self.cfg.watchdog.sensor_fresh_s
+        out = self.arbiter.tick(now)
+        twist = guard(self.branch.costmap, out.twist)
+        events = list(out.events)
+        if self.was_ready and not ready:
+            # blind: stand, and say why, whatever source was driving
+            events.append(SourceChange(now, out.selected, "stop", ChangeReason.STALE, True,
+                                       "robot camera lost"))
+            self.notes.append(f"robot camera lost: {reader.last_error}")
+        self.was_ready = ready
+        self.driver.send(twist.vx, twist.vy, twist.wz, ready=ready)
+        self._last_output = (twist.vx, twist.vy, twist.wz) if ready else (0.0, 0.0, 0.0)
+        for change in events:
+            self.publish(self.topics.change, ArbiterChange(
+                previous=change.previous, selected=change.selected, reason=change.reason.value,
+                braking=change.braking, detail=change.detail,
+                hazard=hazard_to_wire(change.hazard)))
+        self.publish(self.topics.output, RobotOutput(
+            vx=twist.vx, vy=twist.vy, wz=twist.wz, selected=out.selected if ready else "stop",
+            braking=out.braking or not ready))
+
+    def _publish_color(self, color) -> None:
+        import cv2
+
+        ok, jpeg = cv2.imencode(".jpg", color.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+        if ok:
+            self.publish(self.topics.color("robot"), Color(frame_id=color.frame_id,
+                                                           format="jpeg", data=jpeg.tobytes()))
+
+    def health(self, now: float) -> Health:
+        h = super().health(now)
+        h.selected = self.arbiter.selected
+        h.rejected.update({f"arbiter_{k}": v for k, v in self.arbiter.counters.items()
+                           if k == "rejected"})
+        return h
+
+    def close(self) -> None:
+        self.driver.close()  # StopMove first: the cameras can take their time
+        super().close()
+
+
+class HumanNode(Node):
+    """Phone camera and the reactive branch."""
+
+    role = "human"
+
+    def __init__(self, cfg: DaemonConfig, bus: Bus, camera,
+                 clock: Callable[[], float] = time.monotonic):
+        super().__init__(cfg, bus, clock)
+        self.readers["phone"] = SourceReader(camera, clock=clock)
+        self.branch = PhoneBranch(cfg.voice.nav)
+        self.walking_speed = 0.0
+        self.camera_ok = False
+        self.rejected_frames = 0
+        self.listen(self.topics.output)
+
+    def step(self, now: float) -> None:
+        for msg, _ in self.drain():
+            if isinstance(msg, RobotOutput):
+                self.walking_speed = abs(msg.vx)  # the user follows the robot
+        reader = self.readers["phone"]
+        frame = reader.take()
+        if frame is not None:
+            result = self.branch.process(frame.depth, frame.gravity, self.walking_speed)
+            if result is None:
+                self.rejected_frames += 1
+                return
+            self.camera_ok = True
+            for event in result.events:
+                if isinstance(event, CoverageEvent):
+                    self.publish(self.topics.coverage, Coverage(lost=event.lost,
+                                                                pitch_deg=event.pitch_deg))
+            self.publish(self.topics.cmd("phone"), command_to_wire(result.command))
+            if result.hazard is not None:
+                self.publish(self.topics.hazard, HazardReport(
+                    origin="phone", hazard=hazard_to_wire(result.hazard)))
+        elif self.camera_ok and reader.age(now) > self.cfg.watchdog.sensor_fresh_s:
+            # no phone, no view of head height: the dog slows, the voice says so
+            self.camera_ok = False
+            self.notes.append(f"phone camera lost: {reader.last_error}")
+            self.publish(self.topics.coverage, Coverage(lost=True, pitch_deg=0.0))
+
+
+class VoiceNode(Node):
+    """The voice loop, kept coherent with what the arbiter does."""
+
+    role = "voice"
+
+    def __init__(self, cfg: DaemonConfig, bus: Bus, camera, loop,
+                 clock: Callable[[], float] = time.monotonic):
+        super().__init__(cfg, bus, clock)
+        self.readers["voice"] = SourceReader(camera, clock=clock)
+        self.loop = loop
+        self.spoken: list[str] = []  # the last sentences, for status and tests
+        self.robot_gone = False
+        self.vlm_latency_ms = -1.0
+        for pattern in (self.topics.change, self.topics.coverage):
+            self.listen(pattern)
+
+    def _handle(self, msg, received: float) -> None:
+        if isinstance(msg, ArbiterChange):
+            try:
+                reason = ChangeReason(msg.reason)
+            except ValueError:
+                self.decoder.rejected["schema"] += 1
+                return
+            change = SourceChange(received, msg.previous, msg.selected, reason, msg.braking,
+                                  msg.detail, hazard_from_wire(msg.hazard, received))
+            event = to_arbiter_event(change, self.cfg.voice.nav.arbiter.inputs)
+            if event is not None:
+                self.loop.on_arbiter(event)
+        elif isinstance(msg, Coverage):
+            self.loop.on_arbiter(CoverageEvent(received, msg.lost, msg.pitch_deg))
+
+    def _watch_dog(self, now: float) -> None:
+        seen = self.peers.get("dog")
+        if seen is None:
+            return
+        gone = now - seen > self.cfg.health.heartbeat_timeout_s
+        if gone and not self.robot_gone:
+            self.loop.on_arbiter(ArbiterEvent(now, ArbiterEventKind.ROBOT_LOST, True,
+                                              "dog node silent"))
+            self.notes.append("dog node silent")
+        elif not gone and self.robot_gone:
+            self.notes.append("dog node back")
+        self.robot_gone = gone
+
+    def step(self, now: float) -> None:
+        for msg, received in self.drain():
+            self._handle(msg, received)
+        self._watch_dog(now)
+        frame = self.readers["voice"].take()
+        if frame is not None:
+            if frame.color is not None:
+                self.loop.push_color(frame.color)
+            self.loop.step(frame.depth)
+        self.loop.poll()
+        self._publish_speech()
+
+    def _publish_speech(self) -> None:
+        for r in self.loop.records:
+            if r["event"] == "speak":
+                self.spoken = (self.spoken + [r["text"]])[-20:]
+                self.publish(self.topics.narration, Narration(
+                    text=r["text"][:500], priority=3 if r["priority"] == "urgent" else 1,
+                    reason=r.get("reason", "")))
+            elif r["event"] == "description" and "latency_s" in r:
+                self.vlm_latency_ms = round(r["latency_s"] * 1e3, 1)
+        self.loop.records.clear()  # a daemon runs for hours: keep nothing it has published
+
+    def health(self, now: float) -> Health:
+        h = super().health(now)
+        h.vlm_latency_ms = self.vlm_latency_ms
+        return h
+
+    def close(self) -> None:
+        super().close()
+        self.loop.close()
+
+
+def run(nodes: list[Node], rate_hz: float, stop: threading.Event,
+        clock: Callable[[], float] = time.monotonic) -> None:
+    """Step every node at `rate_hz` until `stop` is set. An exception in a step propagates
+    (the caller's `finally` closes the nodes: the dog's driver sends StopMove)."""
+    period = 1.0 / rate_hz
+    for node in nodes:
+        node.start()
+    next_at = clock()
+    while not stop.is_set():
+        for node in nodes:
+            t0 = time.perf_counter()
+            now = clock()
+            node.step(now)
+            node.maybe_health(now)
+            node.timer.add(time.perf_counter() - t0)
+        next_at += period
+        delay = next_at - clock()
+        if delay > 0:
+            stop.wait(delay)
+        else:
+            next_at = clock()  # overran: do not try to catch up in a burst

@@ -1,0 +1,277 @@
+"""`--record out.mcap`: everything on the bus into MCAP, in schemas Foxglove opens; and the
+way back (`coego replay out.mcap`, or a `replay` camera in the daemon).
+
+- depth: `foxglove.CompressedImage` (16-bit PNG, millimetres) plus a
+  `foxglove.CameraCalibration` on `<topic>/calibration`, so the frame can be replayed exactly;
+- colour: `foxglove.CompressedImage` (JPEG, as published);
+- commands, hazards, arbiter changes and output, narration, health: JSON, one JSON schema per
+  message type.
+
+The bus callback only queues; a writer thread encodes and writes, so a slow disk costs the
+loop nothing (a full queue drops, counted).
+
+Example:
+    >>> import tempfile, pathlib
+    >>> from coego_nav.bus import LocalBus
+    >>> from coego_nav.wire import Encoder, Narration
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run.mcap"
+    >>> bus, enc = LocalBus(), Encoder("voice")
+    >>> with Recorder(path, bus):
+    ...     bus.publish("coego/narration", enc.encode(Narration(text="hi", priority=1)))
+    >>> [(topic, msg["text"]) for topic, _, msg in read_json_messages(path)]
+    [('coego/narration', 'hi')]
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import queue
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import msgspec
+import numpy as np
+
+from coego_nav.bus import Bus, Topics
+from coego_nav.depth import ColorFrame, DepthFrame
+from coego_nav.geometry import Intrinsics
+from coego_nav.sources import SourceFrame
+from coego_nav.wire import Color, Decoder, Depth
+from coego_voice.daemon.sources import PlaybackSource
+
+log = logging.getLogger(__name__)
+
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"},
+                                          "nsec": {"type": "integer"}}}
+COMPRESSED_IMAGE = {
+    "title": "foxglove.CompressedImage", "type": "object",
+    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                   "data": {"type": "string", "contentEncoding": "base64"},
+                   "format": {"type": "string"}}}
+_NUMS = {"type": "array", "items": {"type": "number"}}
+CAMERA_CALIBRATION = {
+    "title": "foxglove.CameraCalibration", "type": "object",
+    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                   "width": {"type": "integer"}, "height": {"type": "integer"},
+                   "distortion_model": {"type": "string"}, "D": _NUMS, "K": _NUMS, "R": _NUMS,
+                   "P": _NUMS}}
+_JSON_TYPES = {float: "number", int: "integer", bool: "boolean", str: "string"}
+
+
+def message_schema(cls) -> dict:
+    """A JSON schema for one of our wire types, as written (an object, not an array)."""
+    hints = {f: cls.__annotations__.get(f) for f in cls.__struct_fields__}
+    props = {}
+    for name in cls.__struct_fields__:
+        kind = _JSON_TYPES.get(hints.get(name) if isinstance(hints.get(name), type) else None)
+        props[name] = {"type": kind} if kind else {}
+    return {"title": f"coego.{cls.__name__}", "type": "object", "properties": props}
+
+
+def _stamp(ns: int) -> dict:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def depth_png(msg: Depth) -> bytes:
+    """Depth as a 16-bit PNG in millimetres (0 = no reading)."""
+    if msg.encoding == "z16":
+        mm = np.frombuffer(msg.data, np.uint16).reshape(msg.height, msg.width)
+        if abs(msg.depth_scale - 0.001) > 1e-9:
+            mm = np.clip(np.rint(mm * (msg.depth_scale / 0.001)), 0, 65535).astype(np.uint16)
+    else:
+        m = np.frombuffer(msg.data, np.float32).reshape(msg.height, msg.width)
+        mm = np.clip(np.rint(np.nan_to_num(m, nan=0.0) * 1000.0), 0, 65535).astype(np.uint16)
+    ok, png = cv2.imencode(".png", mm)
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return png.tobytes()
+
+
+class Recorder:
+    """Subscribes to every topic under the prefix and writes an MCAP file."""
+
+    def __init__(self, path: str | Path, bus: Bus, topics: Topics | None = None,
+                 key: bytes | None = None, max_queue: int = 512):
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("wb")
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="coego")
+        self._decoder = Decoder(key, max_age_s=3600.0)  # a recording keeps what arrived late
+        self._queue: queue.Queue = queue.Queue(maxsize=max_queue)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq = 0
+        self.written = 0
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
+        self._thread.start()
+        bus.subscribe((topics or Topics()).all, self._on_message)
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        try:
+            self._queue.put_nowait((topic, data, time.time_ns()))
+        except queue.Full:
+            self.dropped += 1
+
+    def _schema(self, name: str, schema: dict) -> int:
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+        return self._schemas[name]
+
+    def _write(self, topic: str, schema_name: str, schema: dict, obj: dict, ns: int) -> None:
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json",
+                schema_id=self._schema(schema_name, schema))
+        self._seq += 1
+        self._writer.add_message(channel_id=self._channels[topic], log_time=ns,
+                                 publish_time=ns, sequence=self._seq,
+                                 data=json.dumps(obj).encode())
+        self.written += 1
+
+    def _record(self, topic: str, data: bytes, ns: int) -> None:
+        msg = self._decoder.decode(data)
+        if msg is None:
+            return
+        if isinstance(msg, Depth):
+            self._write(topic, "foxglove.CompressedImage", COMPRESSED_IMAGE,
+                        {"timestamp": _stamp(ns), "frame_id": msg.frame_id, "format": "png",
+                         "data": base64.b64encode(depth_png(msg)).decode()}, ns)
+            self._write(f"{topic}/calibration", "foxglove.CameraCalibration",
+                        CAMERA_CALIBRATION,
+                        {"timestamp": _stamp(ns), "frame_id": msg.frame_id, "width": msg.width,
+                         "height": msg.height, "distortion_model": "", "D": [],
+                         "K": [msg.fx, 0, msg.cx, 0, msg.fy, msg.cy, 0, 0, 1],
+                         "R": [1, 0, 0, 0, 1, 0, 0, 0, 1],
+                         "P": [msg.fx, 0, msg.cx, 0, 0, msg.fy, msg.cy, 0, 0, 0, 1, 0]}, ns)
+        elif isinstance(msg, Color):
+            self._write(topic, "foxglove.CompressedImage", COMPRESSED_IMAGE,
+                        {"timestamp": _stamp(ns), "frame_id": msg.frame_id,
+                         "format": msg.format, "data": base64.b64encode(msg.data).decode()}, ns)
+        else:
+            cls = type(msg)
+            obj = msgspec.to_builtins({f: getattr(msg, f) for f in cls.__struct_fields__},
+                                      enc_hook=str)
+            self._write(topic, f"coego.{cls.__name__}", message_schema(cls), obj, ns)
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._record(*item)
+            except Exception as exc:  # one bad message must not end the recording
+                log.error("recording %s failed: %s", item[0], exc)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=10.0)
+        self._writer.finish()
+        self._file.close()
+        log.info("recorded %d messages to %s (%d dropped)", self.written, self.path,
+                 self.dropped)
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# -- reading back -------------------------------------------------------------------------------
+def read_json_messages(path: str | Path, topics: list[str] | None = None
+                       ) -> Iterator[tuple[str, int, dict]]:
+    """(topic, log time ns, decoded JSON) for every message, in log-time order."""
+    from mcap.reader import make_reader
+
+    with Path(path).open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=topics,
+                                                                log_time_order=True):
+            yield channel.topic, message.log_time, json.loads(message.data)
+
+
+def _image(msg: dict, flags: int) -> np.ndarray | None:
+    buf = np.frombuffer(base64.b64decode(msg["data"]), np.uint8)
+    return cv2.imdecode(buf, flags)
+
+
+def read_frames(path: str | Path, camera: str = "robot", prefix: str = "coego"
+                ) -> Iterator[tuple[float, np.ndarray, Intrinsics, np.ndarray | None]]:
+    """(log time s, depth mm uint16, intrinsics, RGB or None) per recorded depth frame. The
+    colour published just before a depth frame (within 0.1 s) is its pair; the calibration
+    written right after it gives its intrinsics."""
+    topics = Topics(prefix)
+    depth_t, color_t = topics.depth(camera), topics.color(camera)
+    calib_t = f"{depth_t}/calibration"
+    k: Intrinsics | None = None
+    last_color = pending = None
+
+    def done(item):
+        t, depth, color = item
+        rgb = None
+        if color is not None:
+            bgr = _image(color, cv2.IMREAD_COLOR)
+            rgb = None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return t, depth, k, rgb
+
+    for topic, ns, msg in read_json_messages(path, [depth_t, calib_t, color_t]):
+        t = ns * 1e-9
+        if topic == color_t:
+            last_color = (t, msg)
+        elif topic == depth_t:
+            if pending is not None and k is not None:
+                yield done(pending)
+            paired = last_color[1] if last_color and abs(t - last_color[0]) <= 0.1 else None
+            pending = (t, _image(msg, cv2.IMREAD_UNCHANGED), paired)
+        elif topic == calib_t:
+            K = msg["K"]
+            k = Intrinsics(K[0], K[4], K[2], K[5], msg["width"], msg["height"])
+            if pending is not None:
+                yield done(pending)
+                pending = None
+    if pending is not None and k is not None:
+        yield done(pending)
+
+
+class McapReplaySource:
+    """A recording as `coego replay` reads it: `intrinsics` plus `ReplayItem`s."""
+
+    def __init__(self, path: str | Path, camera: str = "robot"):
+        from coego_voice.replay import ReplayError
+
+        self.path, self.camera = Path(path), camera
+        first = next(iter(read_frames(self.path, camera)), None)
+        if first is None:
+            raise ReplayError(f"{self.path}: no depth frames of camera {camera!r} recorded")
+        self.intrinsics = first[2]
+
+    def __iter__(self):
+        from coego_voice.replay import ReplayItem
+
+        for i, (_, depth, _k, rgb) in enumerate(read_frames(self.path, self.camera)):
+            yield ReplayItem(f"{i:06d}", depth, rgb, "" if depth is not None else "bad PNG")
+
+    def __len__(self) -> int:
+        return sum(1 for _ in read_frames(self.path, self.camera))
+
+
+class McapSource(PlaybackSource):
+    """A recorded camera as a live one, for the daemon (`type = "replay"`, a .mcap path)."""
+
+    def _open(self):
+        return read_frames(self.cfg.path, self.cfg.camera)
+
+    def _frame(self, item, now: float) -> SourceFrame:
+        _, depth, k, rgb = item
+        frame = DepthFrame.from_array(depth, k, now, frame_id=f"{self.name}_depth")
+        return SourceFrame(frame, None if rgb is None else ColorFrame(rgb, now))

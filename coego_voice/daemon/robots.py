@@ -1,0 +1,232 @@
+"""Robot back-ends behind one small interface, and the watchdog that stops the robot when
+the loop does not speak for it.
+
+- `Go2Robot`: Unitree Go2 through unitree_sdk2py (`ChannelFactoryInitialize`, `SportClient`:
+  `Move(vx, vy, vyaw)` at the arbiter's rate, `StopMove`, `Damp`);
+- `SimRobotBackend`: the simulator's robot body, integrating what it is told;
+- `DryRunRobot`: logs what it would do.
+
+`Driver` wraps one: it moves only after fresh sensor data was seen (start-up), turns any
+command older than `command_timeout_s` into `StopMove` from its own thread (a hung or crashed
+loop), and stops on close (SIGTERM, SIGINT, an exception in the loop).
+
+Example:
+    >>> robot = DryRunRobot()
+    >>> with Driver(robot, command_timeout_s=0.25) as driver:
+    ...     driver.send(0.3, 0.0, 0.0, ready=False)   # no fresh sensor data yet: stands
+    ...     driver.send(0.3, 0.0, 0.0, ready=True)
+    >>> [c[0] for c in robot.calls]
+    ['stop', 'move', 'stop']
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+log = logging.getLogger(__name__)
+
+
+class RobotError(RuntimeError):
+    """The robot back-end cannot start or refused a call."""
+
+
+class Robot(ABC):
+    """What the daemon needs of a legged base: planar velocity, stop, damp."""
+
+    name = "robot"
+
+    @abstractmethod
+    def move(self, vx: float, vy: float, wz: float) -> None: ...
+
+    @abstractmethod
+    def stop(self) -> None: ...
+
+    def damp(self) -> None:
+        """Joints limp (lies down); only when standing still is safe."""
+
+    def close(self) -> None:
+        """Release the SDK."""
+
+
+class DryRunRobot(Robot):
+    """Does nothing but remember and log (at debug) what it was told."""
+
+    name = "dry_run"
+
+    def __init__(self, keep: int = 1000):
+        self.calls: list[tuple] = []
+        self._keep = keep
+
+    def _note(self, *call) -> None:
+        self.calls.append(call)
+        del self.calls[:-self._keep]
+        log.debug("robot %s", call)
+
+    def move(self, vx: float, vy: float, wz: float) -> None:
+        self._note("move", vx, vy, wz)
+
+    def stop(self) -> None:
+        self._note("stop")
+
+    def damp(self) -> None:
+        self._note("damp")
+
+
+class SimRobotBackend(Robot):
+    """The simulator's robot body: integrates the commanded twist on `step(dt)` calls made
+    from the commanding thread itself (so its pose follows what the daemon sent)."""
+
+    name = "sim"
+
+    def __init__(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0):
+        from coego_nav.messages import ZERO
+        from coego_nav.sim.agents import SimRobot
+
+        self.body = SimRobot(x, y, yaw)
+        self._cmd = ZERO
+        self._last = time.monotonic()
+        self._lock = threading.Lock()
+
+    def _advance(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self.body.step(self._cmd, min(0.1, now - self._last))
+            self._last = now
+
+    def move(self, vx: float, vy: float, wz: float) -> None:
+        from coego_nav.messages import Twist
+
+        self._advance()
+        self._cmd = Twist(vx, vy, wz)
+
+    def stop(self) -> None:
+        from coego_nav.messages import ZERO
+
+        self._advance()
+        self._cmd = ZERO
+
+    def pose(self) -> tuple[float, float, float]:
+        with self._lock:
+            return self.body.pose()
+
+
+class Go2Robot(Robot):
+    """Unitree Go2 sport mode. `Move` is sent without reply (API 1008), so it costs the loop
+    nothing; velocity limits are the arbiter's, the SDK documents none."""
+
+    name = "go2"
+
+    def __init__(self, cfg):
+        try:
+            from unitree_sdk2py.core.channel import ChannelFactoryInitialize
+            from unitree_sdk2py.go2.sport.sport_client import SportClient
+        except ImportError:
+            raise RobotError("the Go2 needs unitree_sdk2py (and cyclonedds 0.10.x, Python "
+                             "3.8/3.10): see README, 'The Go2'") from None
+        self.cfg = cfg
+        try:
+            ChannelFactoryInitialize(cfg.domain_id, cfg.interface)
+            client = SportClient()
+            client.SetTimeout(cfg.rpc_timeout_s)
+            client.Init()
+        except Exception as exc:  # DDS errors have no common type
+            raise RobotError(f"Go2: cannot reach the robot on {cfg.interface}: {exc}") from None
+        self.client = client
+
+    def move(self, vx: float, vy: float, wz: float) -> None:
+        self.client.Move(float(vx), float(vy), float(wz))
+
+    def stop(self) -> None:
+        self.client.StopMove()
+
+    def damp(self) -> None:
+        self.client.Damp()
+
+    def close(self) -> None:
+        if self.cfg.damp_on_exit:
+            self.damp()
+
+
+def make_robot(cfg) -> Robot:
+    """The configured robot back-end."""
+    if cfg.type == "go2":
+        return Go2Robot(cfg)
+    if cfg.type == "dry_run":
+        return DryRunRobot()
+    if cfg.type == "sim":
+        return SimRobotBackend()
+    raise RobotError(f"unknown robot type {cfg.type!r}")
+
+
+class Driver:
+    """The only path to the robot: start-up gate, command watchdog, stop on exit."""
+
+    def __init__(self, robot: Robot, command_timeout_s: float = 0.25,
+                 clock: Callable[[], float] = time.monotonic):
+        self.robot = robot
+        self.timeout_s = command_timeout_s
+        self.clock = clock
+        self.moves = 0
+        self.watchdog_stops = 0
+        self.errors = 0
+        self._last_send = clock()
+        self._stopped: bool | None = None  # was StopMove the last call? None: nothing sent
+        self._lock = threading.Lock()
+        self._halt = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="watchdog", daemon=True)
+        self._thread.start()
+
+    def send(self, vx: float, vy: float, wz: float, ready: bool) -> None:
+        """One tick's command. Not `ready` (no fresh sensor data): stand still instead."""
+        with self._lock:
+            self._last_send = self.clock()
+            try:
+                if ready:
+                    self.robot.move(vx, vy, wz)
+                    self.moves += 1
+                    self._stopped = False
+                elif self._stopped is not True:
+                    self.robot.stop()
+                    self._stopped = True
+            except Exception as exc:  # an SDK call failing must not take the loop down
+                self.errors += 1
+                log.error("robot call failed: %s", exc)
+
+    def _watch(self) -> None:
+        while not self._halt.wait(self.timeout_s / 4):
+            with self._lock:
+                late = self.clock() - self._last_send > self.timeout_s
+                if late and self._stopped is False:
+                    self.watchdog_stops += 1
+                    log.error("no command for %.2f s: StopMove", self.timeout_s)
+                    self._safe_stop()
+
+    def _safe_stop(self) -> None:
+        try:
+            self.robot.stop()
+        except Exception as exc:
+            self.errors += 1
+            log.error("StopMove failed: %s", exc)
+        self._stopped = True
+
+    def close(self) -> None:
+        """StopMove (always, even if stopped: the robot may have been moved by hand), then
+        release the back-end."""
+        self._halt.set()
+        self._thread.join(timeout=1.0)
+        with self._lock:
+            self._safe_stop()
+            try:
+                self.robot.close()
+            except Exception as exc:
+                log.error("robot close failed: %s", exc)
+
+    def __enter__(self) -> Driver:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

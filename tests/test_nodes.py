@@ -1,0 +1,167 @@
+"""The nodes on the in-process bus, stepped by hand: the arbiter acts on the phone's brake,
+a camera that unplugs stops the robot and is announced once, forged or broken messages are
+counted and ignored, a hung VLM and a failing TTS do not take the loop down."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from coego_nav.bus import LocalBus
+from coego_nav.wire import Command, Encoder, Estop
+from coego_voice.daemon.app import build_nodes, serve
+from coego_voice.daemon.config import load_daemon_config
+from coego_voice.daemon.nodes import run
+from daemon_world import daemon_toml, write_scene
+
+
+def run_for(nodes, seconds: float, rate_hz: float = 50.0) -> None:
+    stop = threading.Event()
+    threading.Timer(seconds, stop.set).start()
+    run(nodes, rate_hz, stop)
+
+
+@pytest.fixture
+def daemon(tmp_path):
+    """Build (dog, human, voice) on a local bus from a config with overrides."""
+    made = []
+
+    def make(phone_scene=None, roles=("dog", "human", "voice"), **overrides):
+        cfg = load_daemon_config(daemon_toml(tmp_path, phone_scene=phone_scene), overrides)
+        bus = LocalBus()
+        nodes = build_nodes(cfg, roles, bus, tts="fake", sink="null", notice=lambda m: None)
+        made.extend(nodes)
+        return bus, {n.role: n for n in nodes}
+
+    yield make
+    for node in made:
+        node.close()
+
+
+def test_no_motion_before_fresh_sensor_data_then_apf_drives(daemon):
+    bus, nodes = daemon(roles=("dog",))
+    dog = nodes["dog"]
+    dog.step(time.monotonic())  # no camera frame yet
+    robot = dog.driver.robot
+    assert robot.calls == [("stop",)]
+    run_for([dog], 1.5)
+    moves = [c for c in robot.calls if c[0] == "move"]
+    assert moves and moves[-1][1] > 0.1  # the open room: APF walks toward the goal
+    assert dog.arbiter.selected == "apf"
+
+
+def test_phone_brake_overrides_apf_and_voice_announces_it(daemon, tmp_path):
+    bus, nodes = daemon()
+    run_for(list(nodes.values()), 2.0)
+    dog, voice = nodes["dog"], nodes["voice"]
+    assert dog.arbiter.selected == "phone"
+    moves = [c for c in dog.driver.robot.calls if c[0] == "move"]
+    first_brake = moves.index(("move", 0.0, 0.0, 0.0))  # an active brake: standing
+    assert all(vx <= 0.0 for _, vx, _, _ in moves[first_brake:])  # then at most a sidestep
+    assert any(text.startswith("Stop") for text in voice.spoken), voice.spoken
+
+
+def test_robot_camera_unplugged_stops_and_the_user_is_told_once(daemon, tmp_path):
+    open_room = write_scene(tmp_path, "open2", [])
+    bus, nodes = daemon(phone_scene=open_room,
+                        robot_camera={"type": "sim", "scene": str(tmp_path / "open.json"),
+                                      "stop_after_s": 1.0, "rate_hz": 15.0})
+    run_for(list(nodes.values()), 3.0)
+    dog, voice = nodes["dog"], nodes["voice"]
+    robot = dog.driver.robot
+    assert robot.calls[-1] == ("stop",)
+    assert any(c[0] == "move" and c[1] > 0 for c in robot.calls)  # it did walk before
+    assert voice.spoken.count("Camera lost, stopping.") == 1, voice.spoken
+    assert "robot camera lost" in " ".join(dog.notes)
+
+
+def test_forged_and_broken_commands_are_counted_and_ignored(daemon, tmp_path):
+    key = tmp_path / "bus.key"
+    key.write_text("a-shared-secret-of-32-bytes-long")
+    bus, nodes = daemon(roles=("dog",), bus={"key_file": str(key)})
+    dog = nodes["dog"]
+    run_for([dog], 1.0)
+    assert dog.arbiter.selected == "apf"
+    mallory = Encoder("human")  # no key
+    brake = Command(source="phone", vx=0.0, vy=0.0, wz=0.0, active=True, reason="forged")
+    for _ in range(5):
+        bus.publish("coego/cmd/phone", mallory.encode(brake))
+    bus.publish("coego/estop", mallory.encode(Estop(engaged=True)))
+    bus.publish("coego/cmd/phone", b"\x00garbage")
+    keyed = Encoder("human", key=key.read_bytes().strip())
+    bus.publish("coego/cmd/apf", keyed.encode(Command(source="apf", vx=1.0, vy=0.0, wz=0.0)))
+    run_for([dog], 0.3)
+    assert dog.arbiter.selected == "apf"
+    assert dog.decoder.rejected["bad_signature"] == 7
+    assert dog.decoder.rejected["foreign_source"] == 1  # nobody else may speak as the APF
+    health = dog.health(time.monotonic())
+    assert health.rejected["bad_signature"] == 7
+
+
+def test_hung_vlm_falls_back_and_the_loop_goes_on(daemon, tmp_path):
+    from coego_voice.vlm.base import Describer
+
+    class Hung(Describer):
+        name = "hung"
+        is_model = True
+
+        def describe(self, image, prompt, hazard, deadline):
+            time.sleep(3)
+
+    lamp_for_robot = write_scene(tmp_path, "box_ahead", [
+        {"type": "box", "label": "box", "center": [1.4, 0.0, 0.2], "size": [0.3, 0.4, 0.4]}])
+    bus, nodes = daemon(robot_camera={"type": "sim", "scene": str(lamp_for_robot),
+                                      "rate_hz": 15.0},
+                        voice={"vlm": {"timeout_s": 0.3}})
+    voice = nodes["voice"]
+    voice.loop.describer = Hung()
+    t0 = time.monotonic()
+    run_for(list(nodes.values()), 2.5)
+    assert time.monotonic() - t0 < 4.0  # the loop was never blocked by the describer
+    assert voice.loop.counters["describer_failures"] >= 1  # overran its 0.3 s
+    assert voice.loop.counters["spoken"] >= 1  # the urgent cue, and the geometric sentence
+
+
+def test_failing_tts_is_counted_and_the_loop_goes_on(daemon, tmp_path):
+    from coego_voice.tts import TTSError
+
+    bus, nodes = daemon()
+    voice = nodes["voice"]
+
+    def broken(text):
+        raise TTSError("espeak-ng crashed")
+
+    voice.loop.synth.synthesize = broken
+    voice.loop.cache.clear()  # no pre-synthesized cues either
+    run_for(list(nodes.values()), 2.0)
+    assert voice.loop.counters["tts_failures"] >= 1
+    assert nodes["dog"].arbiter.selected == "phone"  # the brake did not depend on speech
+
+
+def test_serve_stops_the_robot_when_the_loop_crashes(tmp_path, monkeypatch):
+    from coego_voice.daemon import nodes as nodes_module
+    from coego_voice.daemon.robots import DryRunRobot
+
+    robots = []
+    real_init = DryRunRobot.__init__
+
+    def keep(self, *a, **kw):
+        real_init(self, *a, **kw)
+        robots.append(self)
+
+    monkeypatch.setattr(DryRunRobot, "__init__", keep)
+    calls = {"n": 0}
+    real_step = nodes_module.HumanNode.step
+
+    def crash_later(self, now):
+        calls["n"] += 1
+        if calls["n"] > 40:
+            raise RuntimeError("a bug in the phone branch")
+        real_step(self, now)
+
+    monkeypatch.setattr(nodes_module.HumanNode, "step", crash_later)
+    cfg = load_daemon_config(daemon_toml(tmp_path))
+    assert serve(cfg, ("dog", "human"), tts="fake", sink="null") == 1
+    assert robots[0].calls[-1] == ("stop",)

@@ -1,0 +1,53 @@
+"""`--record out.mcap`: what a Foxglove user finds in it, and `coego replay out.mcap`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coego_voice.cli import main
+from coego_voice.daemon.app import serve
+from coego_voice.daemon.config import load_daemon_config
+from coego_voice.daemon.recorder import read_frames, read_json_messages
+from daemon_world import daemon_toml, write_scene
+
+BOX = {"type": "box", "label": "box", "center": [1.5, 0.0, 0.2], "size": [0.3, 0.4, 0.4]}
+
+
+def test_record_then_replay(tmp_path, capsys):
+    scene = write_scene(tmp_path, "box", [BOX])
+    cfg = load_daemon_config(daemon_toml(tmp_path), {
+        "robot_camera": {"type": "sim", "scene": str(scene), "rate_hz": 15.0}})
+    out = tmp_path / "run.mcap"
+    assert serve(cfg, ("dog", "human", "voice"), record=out, duration=2.5, tts="fake",
+                 sink="null") == 0
+    from mcap.reader import make_reader
+
+    with out.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert topics["coego/depth/robot"] == "foxglove.CompressedImage"
+    assert topics["coego/depth/robot/calibration"] == "foxglove.CameraCalibration"
+    assert topics["coego/color/robot"] == "foxglove.CompressedImage"
+    for topic in ("coego/cmd/apf", "coego/cmd/phone", "coego/arbiter/change",
+                  "coego/arbiter/output", "coego/narration", "coego/hazard"):
+        assert topic in topics, sorted(topics)
+    said = [m["text"] for t, _, m in read_json_messages(out, ["coego/narration"])]
+    assert said  # the lamp's brake at least
+
+    frames = list(read_frames(out))
+    assert len(frames) >= 5
+    _, depth, k, rgb = frames[0]
+    assert depth.dtype == np.uint16 and depth.shape == (k.height, k.width)
+    assert rgb is not None and rgb.shape == (k.height, k.width, 3)
+    assert 1000 < np.median(depth[depth > 0]) < 6000  # millimetres
+
+    capsys.readouterr()
+    status = main(["replay", str(out), "--tts", "fake", "--out", str(tmp_path / "replay")])
+    printed = capsys.readouterr().out
+    assert status == 0
+    assert f"frames {len(frames)}," in printed and "Obstacle" in printed, printed
+
+
+def test_replay_of_a_missing_or_empty_recording_is_a_clear_error(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "absent.mcap"), "--tts", "fake"]) == 2
+    assert "no such file" in capsys.readouterr().err

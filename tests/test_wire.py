@@ -1,0 +1,152 @@
+"""The wire format and the bus: every rejection reason, counted, never raised."""
+
+from __future__ import annotations
+
+import math
+
+import msgspec
+import numpy as np
+import pytest
+
+from coego_nav.bus import BusConfig, LocalBus, Topics, matches
+from coego_nav.config import ConfigError
+from coego_nav.depth import DepthFrame
+from coego_nav.geometry import Intrinsics
+from coego_nav.messages import HumanHazard, Twist, VelocityCommand
+from coego_nav.wire import (
+    Command, Coverage, Decoder, Depth, Encoder, Narration, command_from_wire, command_to_wire,
+    frame_from_wire, frame_to_wire,
+)
+
+KEY = b"0123456789abcdef-test-key"
+
+
+def brake(**kw) -> Command:
+    return Command(source="phone", vx=0.0, vy=0.0, wz=0.0, active=True, reason="head", **kw)
+
+
+def test_round_trip_keeps_a_command_and_its_hazard():
+    hazard = HumanHazard(1.0, 0.7, -12.0, 1.6, "head", math.inf, (0.7, -0.15, 1.6), 40)
+    cmd = VelocityCommand(1.0, "phone", Twist(0.0, 0.2, -0.1), True, "evade", hazard)
+    enc, dec = Encoder("phone"), Decoder()
+    msg = dec.decode(enc.encode(command_to_wire(cmd)), received=5.0)
+    back = command_from_wire(msg, received=5.0)
+    assert back.twist == cmd.twist and back.active and back.reason == "evade"
+    assert back.stamp == 5.0  # receipt time, not the sender's clock
+    assert back.hazard.band == "head" and math.isinf(back.hazard.ttc_s)
+    assert back.hazard.point_user == pytest.approx(hazard.point_user)
+
+
+@pytest.mark.parametrize("bad, reason", [
+    (dict(vx=float("nan")), "non_finite"),
+    (dict(wz=float("inf")), "non_finite"),
+    (dict(vx=12.0), "out_of_range"),
+])
+def test_bad_values_are_rejected_and_counted(bad, reason):
+    fields = dict(source="phone", vx=0.0, vy=0.0, wz=0.0) | bad
+    dec = Decoder()
+    assert dec.decode(Encoder("phone").encode(Command(**fields)), received=0.0) is None
+    assert dec.rejected == {reason: 1}
+
+
+def test_wrong_version_type_and_garbage_are_rejected():
+    dec, enc = Decoder(), Encoder("x")
+    data = enc.encode(brake())
+    raw = msgspec.msgpack.decode(data)
+    raw[-5] = 99  # the version field
+    assert dec.decode(msgspec.msgpack.encode(raw), 0.0) is None
+    raw = msgspec.msgpack.decode(data)
+    raw[0] = "teleport"  # unknown message type
+    assert dec.decode(msgspec.msgpack.encode(raw), 0.0) is None
+    assert dec.decode(b"\xc1\xff garbage", 0.0) is None
+    assert dec.decode("not bytes", 0.0) is None
+    assert dec.rejected == {"version": 1, "schema": 1, "malformed": 2}
+    assert dec.decode(enc.encode(brake()), 0.0) is not None  # still working
+
+
+def test_repeated_and_reordered_sequence_numbers_are_rejected():
+    enc, dec = Encoder("phone"), Decoder()
+    first, second = enc.encode(brake()), enc.encode(brake())
+    assert dec.decode(second, 0.0) is not None
+    assert dec.decode(first, 0.0) is None  # older than what was accepted
+    assert dec.decode(second, 0.0) is None  # replayed
+    assert dec.rejected["repeated"] == 2
+
+
+def test_a_restarted_sender_is_accepted_again():
+    dec = Decoder()
+    for _ in range(3):
+        assert dec.decode(Encoder("phone").encode(brake()), 0.0) is not None  # seq 1 each time
+    assert not dec.rejected
+
+
+def test_stale_is_judged_on_receipt_against_the_senders_clock_offset():
+    t = [100.0]
+    enc, dec = Encoder("phone", clock=lambda: t[0]), Decoder(max_age_s=0.5)
+    assert dec.decode(enc.encode(brake()), received=7.0) is not None  # offset learnt: -93
+    t[0] = 101.0
+    assert dec.decode(enc.encode(brake()), received=8.1) is not None  # 0.1 s of latency
+    t[0] = 102.0
+    assert dec.decode(enc.encode(brake()), received=9.8) is None  # 0.8 s late
+    assert dec.rejected == {"stale": 1}
+
+
+def test_keyed_decoder_rejects_untagged_and_forged_messages():
+    dec = Decoder(key=KEY)
+    assert dec.decode(Encoder("phone", key=KEY).encode(brake()), 0.0) is not None
+    assert dec.decode(Encoder("phone").encode(brake()), 0.0) is None
+    assert dec.decode(Encoder("mallory", key=b"another-key-of-16-bytes").encode(brake()),
+                      0.0) is None
+    tampered = bytearray(Encoder("phone", key=KEY).encode(brake()))
+    tampered[5] ^= 0x01
+    assert dec.decode(bytes(tampered), 0.0) is None
+    assert dec.rejected == {"bad_signature": 3}
+
+
+def test_depth_round_trip_and_malformed_depth():
+    k = Intrinsics(200.0, 200.0, 127.5, 95.5, 256, 192)
+    data = np.random.default_rng(0).uniform(0.2, 4.0, (192, 256)).astype(np.float32)
+    frame = DepthFrame.from_array(data, k, 0.0, frame_id="phone_depth", depth_scale=1.0)
+    enc, dec = Encoder("phone"), Decoder()
+    msg = dec.decode(enc.encode(frame_to_wire(frame, gravity=(0.0, 9.8, 0.0))), 1.0)
+    back = frame_from_wire(msg, 1.0)
+    assert np.array_equal(back.data, data) and back.intrinsics == k
+    assert msg.gravity == (0.0, 9.8, 0.0)
+    short = Depth(frame_id="x", encoding="z16", width=4, height=4, fx=1.0, fy=1.0, cx=1.0,
+                  cy=1.0, data=b"\x00" * 10)
+    assert dec.decode(enc.encode(short), 1.0) is None and dec.rejected == {"malformed": 1}
+
+
+def test_other_checks():
+    enc, dec = Encoder("v"), Decoder()
+    assert dec.decode(enc.encode(Coverage(lost=True, pitch_deg=float("nan"))), 0.0) is None
+    assert dec.decode(enc.encode(Narration(text="x" * 600, priority=1)), 0.0) is None
+    assert dict(dec.rejected) == {"non_finite": 1, "out_of_range": 1}
+
+
+def test_topic_matching():
+    t = Topics("coego")
+    assert matches(t.cmd("*"), t.cmd("phone")) and not matches(t.cmd("*"), t.estop)
+    assert matches(t.all, t.health("dog")) and matches(t.health("dog"), t.health("dog"))
+    assert not matches("coego/cmd/phone", "coego/cmd/phone/x")
+
+
+def test_local_bus_survives_a_failing_subscriber():
+    bus, got = LocalBus(), []
+    bus.subscribe("a/**", lambda topic, data: 1 / 0)
+    bus.subscribe("a/**", lambda topic, data: got.append(data))
+    bus.publish("a/b", b"1")
+    assert got == [b"1"]
+
+
+def test_bus_config_errors_name_the_field(tmp_path):
+    with pytest.raises(ConfigError, match="bus.type"):
+        BusConfig(type="mqtt")
+    with pytest.raises(ConfigError, match="bus.connect"):
+        BusConfig(connect=["127.0.0.1"])
+    with pytest.raises(ConfigError, match="bus.key_file"):
+        BusConfig(key_file=str(tmp_path / "absent"))
+    short = tmp_path / "k"
+    short.write_text("short")
+    with pytest.raises(ConfigError, match="at least 16"):
+        BusConfig(key_file=str(short)).key()

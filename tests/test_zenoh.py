@@ -1,0 +1,208 @@
+"""The nodes as separate processes over Zenoh on loopback (127.0.0.1 only), bounded in time.
+
+The dog node drives the fake Go2 SDK (tests/fakes, on its PYTHONPATH), which logs every
+SportClient call to a file; the test watches the bus as an authenticated peer of its own.
+One scenario, in order: APF drives -> a forged brake is ignored (unauthenticated: never
+delivered; authenticated but unsigned: counted) -> the human node's brake stops the robot ->
+killing the human node hands control back to APF -> killing the dog node with SIGTERM sends
+StopMove, and the voice node tells the user.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from coego_nav.bus import BusConfig, ZenohBus  # noqa: E402
+from coego_nav.wire import Command, Decoder, Encoder, Estop, Health, Narration, RobotOutput  # noqa: E402
+from daemon_world import daemon_toml  # noqa: E402
+
+FAKES = Path(__file__).parent / "fakes"
+KEY = "a-32-byte-shared-secret-for-test"
+PASSWORDS = {"dog": "dog-pw", "human": "human-pw", "voice": "voice-pw", "observer": "obs-pw"}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+class Rig:
+    """Config files, the node processes, and an observer on the bus."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        (folder / "users.txt").write_text("".join(f"{u}:{p}\n" for u, p in PASSWORDS.items()))
+        (folder / "bus.key").write_text(KEY)
+        self.sdk_log = folder / "sport.jsonl"
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.outputs: list[tuple[float, RobotOutput]] = []
+        self.said: list[str] = []
+        self.health: dict[str, Health] = {}
+
+    def config(self, role: str) -> Path:
+        common = f"""multicast_scouting = false
+user = "{role}"
+password_env = "COEGO_BUS_PASSWORD"
+dictionary_file = "{self.folder / 'users.txt'}"
+key_file = "{self.folder / 'bus.key'}"
+"""
+        where = (f'listen = ["{self.endpoint}"]' if role == "dog" else
+                 f'connect = ["{self.endpoint}"]')
+        bus = f'[bus]\ntype = "zenoh"\n{where}\n{common}'
+        sub = self.folder / role
+        sub.mkdir(exist_ok=True)
+        return daemon_toml(sub, bus=bus, robot='type = "go2"\ninterface = "lo"',
+                           health_file=str(sub / "health-{node}.json"))
+
+    def start(self, role: str) -> None:
+        env = {**os.environ, "PYTHONPATH": f"{FAKES}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+               "COEGO_FAKE_SDK_LOG": str(self.sdk_log),
+               "COEGO_BUS_PASSWORD": PASSWORDS[role]}
+        log = (self.folder / f"{role}.log").open("w")
+        self.procs[role] = subprocess.Popen(
+            [sys.executable, "-m", "coego_voice.cli", "node", role, "--config",
+             str(self.config(role)), "--tts", "fake", "--sink", "null", "--log-level",
+             "warning"], env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def observe(self) -> None:
+        os.environ["COEGO_TEST_OBSERVER_PW"] = PASSWORDS["observer"]
+        cfg = BusConfig(type="zenoh", connect=[self.endpoint], user="observer",
+                        password_env="COEGO_TEST_OBSERVER_PW",
+                        dictionary_file=str(self.folder / "users.txt"),
+                        key_file=str(self.folder / "bus.key"))
+        self.bus = ZenohBus(cfg)
+        decoder = Decoder(KEY.encode(), max_age_s=5.0)
+
+        def on(topic, data):
+            msg = decoder.decode(data)
+            if isinstance(msg, RobotOutput):
+                self.outputs.append((time.monotonic(), msg))
+            elif isinstance(msg, Narration):
+                self.said.append(msg.text)
+            elif isinstance(msg, Health):
+                self.health[msg.node] = msg
+
+        self.bus.subscribe("coego/**", on)
+
+    def selected_since(self, t0: float) -> set[str]:
+        return {o.selected for t, o in self.outputs if t >= t0}
+
+    def sport_calls(self) -> list[dict]:
+        if not self.sdk_log.exists():
+            return []
+        return [json.loads(line) for line in self.sdk_log.read_text().splitlines() if line]
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}"
+                         for p in self.folder.glob("*.log"))
+
+    def close(self) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
+        self.bus.close()
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    rig = Rig(tmp_path_factory.mktemp("zenoh"))
+    rig.start("dog")
+    rig.observe()
+    rig.start("voice")
+    yield rig
+    rig.close()
+
+
+def test_dog_node_drives_on_apf(rig):
+    try:
+        wait_for(lambda: any(o.selected == "apf" and o.vx > 0.05 for _, o in rig.outputs), 30,
+                 "the dog node to drive on APF")
+    except AssertionError:
+        print(rig.logs())
+        raise
+    moves = [c for c in rig.sport_calls() if c["call"] == "Move"]
+    assert rig.sport_calls()[0] == {**rig.sport_calls()[0], "call": "ChannelFactoryInitialize",
+                                    "args": [0, "lo"]}
+    assert moves and max(c["args"][0] for c in moves) > 0.05
+
+
+def test_forged_messages_are_not_acted_on(rig):
+    # 1. a session without credentials: the dog refuses its connection
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([rig.endpoint]))
+    intruder = zenoh.open(conf)
+    mallory = Encoder("human", key=KEY.encode())  # even correctly signed
+    # 2. an authenticated peer without the signing key (stolen Wi-Fi credentials)
+    unsigned = Encoder("human")
+    t0 = time.monotonic()
+    try:
+        for _ in range(20):
+            brake = Command(source="phone", vx=0.0, vy=0.0, wz=0.0, active=True, reason="x")
+            intruder.put("coego/cmd/phone", mallory.encode(brake))
+            intruder.put("coego/estop", mallory.encode(Estop(engaged=True)))
+            rig.bus.publish("coego/cmd/phone", unsigned.encode(brake))
+            time.sleep(0.05)
+        time.sleep(0.5)
+    finally:
+        intruder.close()
+    assert rig.selected_since(t0) == {"apf"}
+    wait_for(lambda: rig.health.get("dog") and
+             rig.health["dog"].rejected.get("bad_signature", 0) >= 20, 5,
+             "the dog's health to count the unsigned messages")
+
+
+def test_human_brake_stops_the_robot(rig):
+    t0 = time.monotonic()
+    rig.start("human")
+    wait_for(lambda: any(o.selected == "phone" and o.braking for t, o in rig.outputs
+                         if t >= t0), 30, "the phone's brake to reach the arbiter")
+    stand = wait_for(lambda: [c for c in rig.sport_calls()
+                              if c["call"] == "Move" and c["args"] == [0.0, 0.0, 0.0]], 5,
+                     "a standing Move")
+    assert stand
+    wait_for(lambda: any(s.startswith("Stop") for s in rig.said), 5, "the voice to say stop")
+
+
+def test_killing_the_human_node_returns_to_apf(rig):
+    rig.procs["human"].kill()
+    rig.procs["human"].wait(timeout=10)
+    t0 = time.monotonic()
+    wait_for(lambda: any(o.selected == "apf" for t, o in rig.outputs if t >= t0), 10,
+             "control back to APF after the phone's timeout")
+
+
+def test_sigterm_on_the_dog_sends_stopmove_and_the_user_is_told(rig):
+    dog = rig.procs["dog"]
+    dog.send_signal(signal.SIGTERM)
+    assert dog.wait(timeout=15) == 0
+    calls = rig.sport_calls()
+    assert calls[-1]["call"] == "StopMove", calls[-3:]
+    wait_for(lambda: "Stop. The robot is not responding." in rig.said, 10,
+             "the voice node to announce the silent dog")
