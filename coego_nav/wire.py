@@ -170,7 +170,8 @@ KINDS = {cls.__struct_config__.tag: cls for cls in Message.__args__}
 
 
 class Encoder:
-    """Encodes messages for one sender: fills the header, numbers each kind, tags if keyed."""
+    """Encodes messages for one sender: fills the header (version, sender, boot, sequence
+    number per kind, stamp), then tags the bytes if keyed."""
 
     def __init__(self, sender: str, key: bytes | None = None,
                  clock: Callable[[], float] = time.monotonic):
@@ -185,8 +186,7 @@ class Encoder:
         kind = msg.__struct_config__.tag
         self._seq[kind] += 1
         msg.v, msg.sender, msg.boot, msg.seq = VERSION, self.sender, self.boot, self._seq[kind]
-        if not msg.stamp:
-            msg.stamp = self.clock()
+        msg.stamp = self.clock()  # the time of sending, even for a message object sent again
         data = self._encoder.encode(msg)
         return data + sign(self.key, data) if self.key else data
 

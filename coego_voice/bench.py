@@ -16,6 +16,8 @@
 - `sim_realtime_factor`: simulated seconds per wall second of a `coego_fused` trial, both
   cameras at their default rates and resolutions (20 simulated seconds, so the bench stays
   under two minutes; the issue's figure is for 60).
+- `zenoh_override_ms_p50`, `_p99`: a phone command published over Zenoh on loopback -> the
+  dog node's arbiter output handed to the robot (the node's loop wakes on an override).
 
 Example:
     coego bench --json
@@ -36,7 +38,7 @@ from coego_nav.raycast import K_D435, render, to_z16
 
 TARGETS = {"sentinel_ms": 0.3, "sentinel_vs_roi_copy": 4.0, "urgent_audio_ms": 30.0,
            "fresh_tts_ms": 100.0, "robot_branch_ms": 4.0, "human_branch_ms": 0.5,
-           "arbiter_us": 20.0, "sim_realtime_factor": 3.0}
+           "arbiter_us": 20.0, "sim_realtime_factor": 3.0, "zenoh_override_ms_p50": 2.0}
 AT_LEAST = {"sim_realtime_factor"}  # figures whose target is a floor, not a ceiling
 
 
@@ -158,6 +160,84 @@ def bench_sim(sim_seconds: float = 20.0) -> dict:
     return out
 
 
+def bench_zenoh(trials: int = 300) -> dict:
+    """Phone publish -> arbiter output over Zenoh on loopback, through the dog node as it
+    runs: its subscriber queues and wakes the loop, which decodes, submits, ticks, guards and
+    hands the twist to the robot. Trials alternate brake and sidestep, so every one changes
+    the output without waiting out the arbiter's hold."""
+    import socket
+    import tempfile
+    import threading
+    from pathlib import Path
+
+    from coego_nav.bus import BusConfig, ZenohBus
+    from coego_nav.wire import Command, Encoder
+    from coego_voice.daemon.config import load_daemon_config
+    from coego_voice.daemon.nodes import DogNode, run
+    from coego_voice.daemon.robots import DryRunRobot
+    from coego_voice.daemon.sources import make_source
+
+    class Stopwatch(DryRunRobot):
+        def __init__(self):
+            super().__init__(keep=10)
+            self.expect, self.hit, self.done = None, 0.0, threading.Event()
+
+        def move(self, vx, vy, wz):
+            if self.expect is not None and self.expect(vx, vy):
+                self.hit, self.expect = time.perf_counter(), None
+                self.done.set()
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    folder = Path(tempfile.mkdtemp(prefix="coego-bench-"))
+    room = folder / "room.json"
+    room.write_text(json.dumps({"name": "room", "start": [0.6, 0.0, 0.0], "goal": [7.0, 0.0],
+                                "solids": []}))
+    cfg = load_daemon_config(None, {
+        "bus": {"type": "zenoh", "listen": [endpoint]},
+        "robot_camera": {"type": "sim", "scene": str(room), "rate_hz": 15.0},
+        "health": {"file": ""}})
+    dog_bus = ZenohBus(cfg.bus)
+    phone_bus = ZenohBus(BusConfig(type="zenoh", connect=[endpoint]))
+    robot = Stopwatch()
+    dog = DogNode(cfg, dog_bus, make_source(cfg.robot_camera, "robot"), robot)
+    stop = threading.Event()
+    loop = threading.Thread(target=run, args=([dog], cfg.rate_hz, stop), daemon=True)
+    loop.start()
+    enc = Encoder("human")
+    latencies = []
+    try:
+        deadline = time.monotonic() + 10
+        while dog.readers["robot"].frames == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # the session is matched, the camera fresh
+        for i in range(trials + 10):
+            evade = i % 2 == 1
+            robot.done.clear()
+            robot.expect = (lambda vx, vy: vy > 0) if evade else \
+                (lambda vx, vy: vx == 0.0 and vy == 0.0)
+            cmd = Command(source="phone", vx=0.0, vy=0.25 if evade else 0.0, wz=0.0,
+                          active=True, reason="bench")
+            t0 = time.perf_counter()
+            phone_bus.publish("coego/cmd/phone", enc.encode(cmd))
+            if robot.done.wait(1.0) and i >= 10:  # the first ten warm the path up
+                latencies.append((robot.hit - t0) * 1e3)
+            time.sleep(0.005)
+    finally:
+        stop.set()
+        loop.join(timeout=2)
+        dog.close()
+        phone_bus.close()
+        dog_bus.close()
+    if len(latencies) < trials // 2:
+        raise RuntimeError(f"zenoh bench: only {len(latencies)} of {trials} overrides arrived")
+    import numpy as np
+
+    return {"zenoh_override_ms_p50": float(np.percentile(latencies, 50)),
+            "zenoh_override_ms_p99": float(np.percentile(latencies, 99))}
+
+
 def _median_ms(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -171,7 +251,8 @@ UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us", "sim_realtime_factor":
 
 
 def run(tts_kind: str = "pyttsx3") -> dict:
-    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind), **bench_sim()}
+    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind), **bench_sim(),
+               **bench_zenoh()}
     out = {}
     for name, value in figures.items():
         entry = {"value": round(value, 4), "unit": UNITS.get(name, "ms")}

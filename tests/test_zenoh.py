@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -206,3 +207,97 @@ def test_sigterm_on_the_dog_sends_stopmove_and_the_user_is_told(rig):
     assert calls[-1]["call"] == "StopMove", calls[-3:]
     wait_for(lambda: "Stop. The robot is not responding." in rig.said, 10,
              "the voice node to announce the silent dog")
+
+
+def test_the_example_acl_lets_only_the_phone_brake(tmp_path):
+    """scripts/zenoh-acl.json5 on the dog: an authenticated speaker cannot brake the robot,
+    the phone can."""
+    import threading
+
+    from coego_voice.daemon.config import load_daemon_config
+    from coego_voice.daemon.nodes import DogNode, run
+    from coego_voice.daemon.robots import DryRunRobot
+    from coego_voice.daemon.sources import make_source
+
+    acl = Path(__file__).parents[1] / "scripts" / "zenoh-acl.json5"
+    users = tmp_path / "users.txt"
+    users.write_text("dog:d-pw\nhuman:h-pw\nvoice:v-pw\n")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    os.environ.update(COEGO_PW_DOG="d-pw", COEGO_PW_HUMAN="h-pw", COEGO_PW_VOICE="v-pw")
+    cfg = load_daemon_config(daemon_toml(tmp_path), {"bus": {
+        "type": "zenoh", "listen": [endpoint], "user": "dog", "password_env": "COEGO_PW_DOG",
+        "dictionary_file": str(users), "zenoh_config": str(acl)}})
+    dog_bus = ZenohBus(cfg.bus)
+    dog = DogNode(cfg, dog_bus, make_source(cfg.robot_camera, "robot"), DryRunRobot())
+
+    def peer(user: str) -> ZenohBus:
+        return ZenohBus(BusConfig(type="zenoh", connect=[endpoint], user=user,
+                                  password_env=f"COEGO_PW_{user.upper()}",
+                                  dictionary_file=str(users)))
+
+    speaker, phone = peer("voice"), peer("human")
+
+    def run_dog(seconds: float, brakes_from: ZenohBus | None = None) -> int:
+        """Step the dog for `seconds` while `brakes_from` publishes brakes; the number of
+        phone commands its arbiter accepted."""
+        before = dog.arbiter.counters["accepted:phone"]
+        stop = threading.Event()
+        threading.Timer(seconds, stop.set).start()
+        if brakes_from is not None:
+            enc = Encoder("human")
+            brake = Command(source="phone", vx=0.0, vy=0.0, wz=0.0, active=True, reason="b")
+
+            def publish():
+                while not stop.wait(0.03):
+                    brakes_from.publish("coego/cmd/phone", enc.encode(brake))
+
+            threading.Thread(target=publish, daemon=True).start()
+        run([dog], 50.0, stop)
+        return dog.arbiter.counters["accepted:phone"] - before
+
+    try:
+        run_dog(1.0)  # the robot camera and APF first
+        assert run_dog(1.5, brakes_from=speaker) == 0
+        assert dog.arbiter.selected == "apf"
+        assert run_dog(1.5, brakes_from=phone) > 10
+        assert dog.arbiter.selected == "phone"
+    finally:
+        dog.close()
+        for bus in (speaker, phone, dog_bus):
+            bus.close()
+
+
+@pytest.mark.skipif(not shutil.which("openssl"), reason="needs openssl to make certificates")
+def test_mutual_tls_refuses_a_session_without_a_certificate(tmp_path):
+    """scripts/make-certs.sh + scripts/zenoh-tls.json5 (paths rewritten): a certified phone
+    reaches the dog; a session without a client certificate does not."""
+    scripts = Path(__file__).parents[1] / "scripts"
+    certs = tmp_path / "tls"
+    subprocess.run(["bash", str(scripts / "make-certs.sh"), str(certs), "localhost", "dog",
+                    "human"], check=True, capture_output=True)
+    example = (scripts / "zenoh-tls.json5").read_text().replace("/etc/coego/tls", str(certs))
+    for node in ("dog", "human"):
+        (tmp_path / f"{node}.json5").write_text(example.replace("dog", node))
+    endpoint = f"tls/localhost:{free_port()}"
+    dog = ZenohBus(BusConfig(type="zenoh", listen=[endpoint],
+                             zenoh_config=str(tmp_path / "dog.json5")))
+    got = []
+    dog.subscribe("coego/**", lambda topic, data: got.append(data))
+    phone = ZenohBus(BusConfig(type="zenoh", connect=[endpoint],
+                               zenoh_config=str(tmp_path / "human.json5")))
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(certs / "ca.pem")))
+    intruder = zenoh.open(conf)
+    try:
+        wait_for(lambda: (phone.publish("coego/cmd/phone", b"certified"),
+                          intruder.put("coego/cmd/phone", b"no certificate"),
+                          b"certified" in got)[-1], 10, "the certified phone to get through")
+        time.sleep(0.3)
+        assert b"no certificate" not in got
+    finally:
+        intruder.close()
+        phone.close()
+        dog.close()

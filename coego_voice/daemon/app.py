@@ -91,7 +91,7 @@ def serve(cfg: DaemonConfig, roles, record: Path | None = None, duration: float 
         signal.signal(sig, on_signal)
     status = 0
     try:
-        nodes = build_nodes(cfg, roles, bus, tts, sink)
+        nodes = build_nodes(cfg, roles, bus, tts, sink, notice=log.warning)
         if record is not None:
             from coego_voice.daemon.recorder import Recorder
 

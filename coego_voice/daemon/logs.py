@@ -29,11 +29,26 @@ class JsonFormatter(logging.Formatter):
         return json.dumps(out)
 
 
+class _Stderr(logging.StreamHandler):
+    """Writes to whatever `sys.stderr` is at the time (it may be swapped, e.g. by tests)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
 def setup_logging(fmt: str = "text", level: str = "info") -> None:
-    """Configure the root logger once, to stderr."""
-    handler = logging.StreamHandler(sys.stderr)
+    """Send the root logger to stderr, as JSON lines or text; calling it again replaces the
+    handler it installed before, and leaves any other handler alone."""
+    handler = _Stderr()
     handler.setFormatter(JsonFormatter() if fmt == "json" else
                          logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
-    root.handlers[:] = [handler]
+    for old in [h for h in root.handlers if isinstance(h, _Stderr)]:
+        root.removeHandler(old)
+    root.addHandler(handler)
     root.setLevel(level.upper())

@@ -58,6 +58,7 @@ class Node:
         self.encoder = Encoder(self.role, key, clock)
         self.decoder = Decoder(key, cfg.bus.max_age_s, clock)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.wake = threading.Event()  # shared by the nodes of one loop (see `run`)
         self.readers: dict[str, SourceReader] = {}
         self.timer = LoopTimer()
         self.started = clock()
@@ -66,9 +67,15 @@ class Node:
         self._health_at = -math.inf
         self.listen(self.topics.health("*"))
 
-    def listen(self, pattern: str) -> None:
-        self.bus.subscribe(pattern, lambda topic, data: self.inbox.put((topic, data,
-                                                                        self.clock())))
+    def listen(self, pattern: str, urgent: bool = False) -> None:
+        """Queue what arrives on `pattern`; `urgent` also wakes the loop at once (an override
+        must not wait for the next tick)."""
+        def on_message(topic: str, data: bytes) -> None:
+            self.inbox.put((topic, data, self.clock()))
+            if urgent:
+                self.wake.set()
+
+        self.bus.subscribe(pattern, on_message)
 
     def publish(self, topic: str, msg) -> None:
         try:
@@ -144,8 +151,11 @@ class DogNode(Node):
         self.frames = 0
         self._last_output = (0.0, 0.0, 0.0)
         self._last_frame_at: float | None = None
-        for pattern in (self.topics.cmd("*"), self.topics.estop, self.topics.coverage):
-            self.listen(pattern)
+        for source in sorted(self.remote_sources):
+            self.listen(self.topics.cmd(source), urgent=True)
+        self.listen(self.topics.cmd("apf"))  # anyone else speaking as the APF is counted
+        self.listen(self.topics.estop, urgent=True)
+        self.listen(self.topics.coverage)
 
     def _handle(self, msg, received: float) -> None:
         if isinstance(msg, Command):
@@ -278,6 +288,8 @@ class VoiceNode(Node):
         self.readers["voice"] = SourceReader(camera, clock=clock)
         self.loop = loop
         self.spoken: list[str] = []  # the last sentences, for status and tests
+        self.hazards = 0  # hazard onsets the trigger reported
+        self.last_hazard_at = -math.inf
         self.robot_gone = False
         self.vlm_latency_ms = -1.0
         for pattern in (self.topics.change, self.topics.coverage):
@@ -330,6 +342,9 @@ class VoiceNode(Node):
                 self.publish(self.topics.narration, Narration(
                     text=r["text"][:500], priority=3 if r["priority"] == "urgent" else 1,
                     reason=r.get("reason", "")))
+            elif r["event"] == "trigger":
+                self.hazards += 1
+                self.last_hazard_at = self.clock()
             elif r["event"] == "description" and "latency_s" in r:
                 self.vlm_latency_ms = round(r["latency_s"] * 1e3, 1)
         self.loop.records.clear()  # a daemon runs for hours: keep nothing it has published
@@ -346,22 +361,26 @@ class VoiceNode(Node):
 
 def run(nodes: list[Node], rate_hz: float, stop: threading.Event,
         clock: Callable[[], float] = time.monotonic) -> None:
-    """Step every node at `rate_hz` until `stop` is set. An exception in a step propagates
-    (the caller's `finally` closes the nodes: the dog's driver sends StopMove)."""
+    """Step every node at `rate_hz`, and at once when an urgent message (a brake, an e-stop)
+    arrives, until `stop` is set. An exception in a step propagates (the caller's `finally`
+    closes the nodes: the dog's driver sends StopMove)."""
     period = 1.0 / rate_hz
+    wake = threading.Event()
     for node in nodes:
+        node.wake = wake
         node.start()
     next_at = clock()
     while not stop.is_set():
+        wake.clear()
         for node in nodes:
             t0 = time.perf_counter()
             now = clock()
             node.step(now)
             node.maybe_health(now)
             node.timer.add(time.perf_counter() - t0)
-        next_at += period
-        delay = next_at - clock()
-        if delay > 0:
-            stop.wait(delay)
-        else:
-            next_at = clock()  # overran: do not try to catch up in a burst
+        now = clock()
+        if now >= next_at:
+            next_at += period
+            if next_at < now:
+                next_at = now + period  # overran: do not try to catch up in a burst
+        wake.wait(max(0.0, next_at - clock()))

@@ -125,8 +125,8 @@ class Go2Robot(Robot):
             from unitree_sdk2py.core.channel import ChannelFactoryInitialize
             from unitree_sdk2py.go2.sport.sport_client import SportClient
         except ImportError:
-            raise RobotError("the Go2 needs unitree_sdk2py (and cyclonedds 0.10.x, Python "
-                             "3.8/3.10): see README, 'The Go2'") from None
+            raise RobotError("the Go2 needs unitree_sdk2py: pip install 'coego[go2]' (on "
+                             "Python 3.8 or 3.10; see README, 'The Go2')") from None
         self.cfg = cfg
         try:
             ChannelFactoryInitialize(cfg.domain_id, cfg.interface)

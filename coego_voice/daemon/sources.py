@@ -333,6 +333,8 @@ class SourceReader:
                 self._times.append(now)
 
     def _failed(self, error: str) -> None:
+        if self._stop.is_set():
+            return  # shutting down: the publisher went first
         self.errors += 1
         if error != self.last_error:
             log.warning("%s: %s", self.source.name, error)
