@@ -77,9 +77,12 @@ def read_toml(path: str | Path | None, overrides: dict | None = None) -> dict:
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     for section, values in (overrides or {}).items():
-        if isinstance(values, dict) and isinstance(table.get(section, {}), dict):
-            table[section] = {**table.get(section, {}), **values}
-        else:
+        base = table.get(section, {})
+        retyped = isinstance(values, dict) and isinstance(base, dict) and \
+            values.get("type", base.get("type")) != base.get("type")
+        if isinstance(values, dict) and isinstance(base, dict) and not retyped:
+            table[section] = {**base, **values}
+        else:  # a value, or a table of another `type`: replaced, not merged
             table[section] = values
     return table
 

@@ -17,6 +17,7 @@ import logging
 import math
 import re
 import wave
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,12 +92,13 @@ class AudioSink:
 
 
 class NullSink(AudioSink):
-    """Keeps what it was asked to play, for tests."""
+    """Keeps the last `keep` things it was asked to play, for tests (bounded: a daemon may
+    run on it for hours)."""
 
     name = "null"
 
-    def __init__(self):
-        self.played: list[tuple[str, Audio]] = []
+    def __init__(self, keep: int = 100):
+        self.played: deque[tuple[str, Audio]] = deque(maxlen=keep)
         self.stops = 0
 
     def play(self, audio: Audio, label: str = "") -> None:
@@ -115,7 +117,7 @@ class WavFileSink(AudioSink):
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.count = 0
-        self.files: list[Path] = []
+        self.files: deque[Path] = deque(maxlen=100)  # the latest, not every file ever written
 
     def play(self, audio: Audio, label: str = "") -> None:
         self.count += 1

@@ -25,12 +25,16 @@ COMMANDS = {
     "daemon": ("coego_voice.daemon.app:daemon_main", "every node in one process (the Go2 default)"),
     "node": ("coego_voice.daemon.app:node_main", "one node (dog, human or voice) over Zenoh"),
     "status": ("coego_voice.daemon.app:status_main", "the latest health of each node"),
+    "eval-prompts": ("coego_voice.evaluation.cli:eval_main",
+                     "score prompts x models on a labelled frame set; CSV, Markdown, HTML"),
+    "make-eval-set": ("coego_voice.evaluation.cli:make_set_main",
+                      "a labelled frame set from the simulator"),
 }
 
 
 def usage() -> str:
     lines = ["usage: coego COMMAND [options]   (coego COMMAND --help for each)", "", "commands:"]
-    lines += [f"  {name:8s} {help_}" for name, (_, help_) in COMMANDS.items()]
+    lines += [f"  {name:13s} {help_}" for name, (_, help_) in COMMANDS.items()]
     return "\n".join(lines)
 
 

@@ -32,7 +32,7 @@ from coego_voice.messages import (
     BlindEvent, ClearEvent, Description, HazardEvent, SightRestoredEvent, height_band,
 )
 from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
-from coego_voice.phrasing import height_words, urgent_cache_keys
+from coego_voice.phrasing import urgent_cache_keys
 from coego_voice.prompts import Prompt, load_prompt
 from coego_voice.sentinel import Sentinel
 from coego_voice.tts import FakeSynthesizer, Synthesizer, TTSError
@@ -222,9 +222,8 @@ class VoiceLoop:
             reason = "no colour frame close enough" if color is None else "no model"
             self._fallback(action, reason, record_error=color is None and self.describer.is_model)
             return
-        band = height_band(h.height, self.config.nav.user.height)
-        prompt = self.prompt.render(distance=f"{h.distance:.1f} m", side=h.side,
-                                    height=height_words(band) or "leg")
+        prompt = self.prompt.for_hazard(h.distance, h.side,
+                                        height_band(h.height, self.config.nav.user.height))
         self._record(self.clock(), "describe", hazard_id=h.hazard_id, model=self.describer.name,
                      color_offset_ms=round((color.stamp - h.stamp) * 1e3, 1))
         started = self.clock()

@@ -24,7 +24,7 @@ roughly just slightly meter meters metre metres foot feet inch inches cm m away 
 and with which what where briefly describe there's it’s up down top bottom behind beside next
 half one two three four five six seven eight nine ten
 """.split())
-_REFUSALS = re.compile(r"\b(sorry|cannot|can't|unable|not sure|no obstacle|nothing|"
+REFUSALS = re.compile(r"\b(sorry|cannot|can't|unable|not sure|no obstacle|nothing|"
                        r"path is clear|way is clear|all clear)\b")
 _WORD = re.compile(r"[a-z][a-z\-]*")
 
@@ -61,7 +61,7 @@ def obstacle_label(text: str, max_words: int = 3) -> str | None:
     if not text or not text.strip():
         return None
     low = text.lower()
-    if _REFUSALS.search(low):
+    if REFUSALS.search(low):
         return None
     for part in re.split(r"[.!?;:\n]", low):
         picked: list[str] = []

@@ -39,6 +39,11 @@ class Prompt:
     variables: frozenset[str]
     path: Path
 
+    def for_hazard(self, distance: float, side: str, band: str) -> str:
+        """The prompt filled from a hazard's measured geometry (as the voice loop asks)."""
+        height = {"legs": "leg", "torso": "waist", "head": "head"}[band]
+        return self.render(distance=f"{distance:.1f} m", side=side, height=height)
+
     def render(self, **values: str) -> str:
         """The prompt with its variables filled (extra values are ignored)."""
         missing = self.variables - values.keys()
@@ -78,11 +83,17 @@ def parse_prompt(path: Path) -> Prompt:
                   path)
 
 
+def prompt_names(directory: Path | None = None) -> list[str]:
+    """Every prompt in the prompts folder, by name."""
+    directory = directory or prompts_dir()
+    return sorted(p.stem for p in directory.glob("*.toml")) if directory.is_dir() else []
+
+
 def load_prompt(name: str, directory: Path | None = None) -> Prompt:
     """The prompt called `name` (file `<name>.toml`)."""
     directory = directory or prompts_dir()
     path = directory / f"{name}.toml"
     if not path.is_file():
-        known = sorted(p.stem for p in directory.glob("*.toml")) if directory.is_dir() else []
-        raise PromptError(f"unknown prompt {name!r}: no {path}; known: {known}")
+        raise PromptError(f"unknown prompt {name!r}: no {path}; known: "
+                          f"{prompt_names(directory)}")
     return parse_prompt(path)

@@ -45,6 +45,18 @@ class ReplayItem:
     error: str = ""
 
 
+def find_intrinsics(folder: Path) -> Path:
+    """The first JSON in `folder` that holds intrinsics; `ReplayError` if there is none."""
+    for candidate in sorted(Path(folder).glob("*.json")):
+        try:
+            data = json.loads(candidate.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(data, dict) and ("intrinsic_matrix" in data or "fx" in data):
+            return candidate
+    raise ReplayError(f"{folder}: no intrinsics JSON found; pass --intrinsics")
+
+
 class FolderReplaySource:
     """Depth (and colour) images from a folder, in name order."""
 
@@ -57,18 +69,8 @@ class FolderReplaySource:
         if not self.depth_files:
             raise ReplayError(f"{self.folder}: no depth PNGs (looked in depth/ and the folder)")
         self.color_dir = self.folder / "color"
-        path = Path(intrinsics) if intrinsics else self._find_intrinsics()
+        path = Path(intrinsics) if intrinsics else find_intrinsics(self.folder)
         self.intrinsics = Intrinsics.from_json(path)
-
-    def _find_intrinsics(self) -> Path:
-        for candidate in sorted(self.folder.glob("*.json")):
-            try:
-                data = json.loads(candidate.read_text())
-            except (OSError, json.JSONDecodeError):
-                continue
-            if isinstance(data, dict) and ("intrinsic_matrix" in data or "fx" in data):
-                return candidate
-        raise ReplayError(f"{self.folder}: no intrinsics JSON found; pass --intrinsics")
 
     def __len__(self) -> int:
         return len(self.depth_files)

@@ -26,3 +26,13 @@ def fake_sdks(monkeypatch):
     for name in list(sys.modules):
         if name.split(".")[0] in FAKE_SDKS:
             del sys.modules[name]
+
+
+@pytest.fixture(scope="session")
+def tiny_smolvlm(tmp_path_factory):
+    """A tiny random SmolVLM (transformers files), built once per run."""
+    pytest.importorskip("torch")
+    pytest.importorskip("transformers")
+    from tiny_models import build_tiny_smolvlm
+
+    return build_tiny_smolvlm(tmp_path_factory.mktemp("tiny") / "tiny-smolvlm")

@@ -165,3 +165,25 @@ def test_serve_stops_the_robot_when_the_loop_crashes(tmp_path, monkeypatch):
     cfg = load_daemon_config(daemon_toml(tmp_path))
     assert serve(cfg, ("dog", "human"), tts="fake", sink="null") == 1
     assert robots[0].calls[-1] == ("stop",)
+
+
+def test_a_camera_that_never_starts_keeps_the_robot_still_and_is_reported(daemon, tmp_path):
+    bus, nodes = daemon(roles=("dog",), watchdog={"startup_timeout_s": 0.5},
+                        robot_camera={"type": "bus", "camera": "nobody", "timeout_s": 0.2})
+    dog = nodes["dog"]
+    run_for([dog], 1.2)
+    assert {c[0] for c in dog.driver.robot.calls} == {"stop"}
+    assert "no robot camera data since start" in dog.notes
+
+
+def test_phone_camera_lost_slows_the_dog_and_its_return_lifts_the_cap(daemon, tmp_path):
+    bus, nodes = daemon(phone_scene=write_scene(tmp_path, "open3", []), roles=("dog", "human"),
+                        phone_camera={"type": "sim", "scene": str(tmp_path / "open3.json"),
+                                      "height": 1.3, "x": 0.0, "stop_after_s": 1.0})
+    dog, human = nodes["dog"], nodes["human"]
+    run_for([dog, human], 2.0)
+    assert dog.arbiter.speed_cap == pytest.approx(0.5)
+    assert "phone camera lost" in " ".join(human.notes)
+    human.readers["phone"].source.cfg.stop_after_s = 0.0  # plugged back in
+    run_for([dog, human], 2.0)
+    assert dog.arbiter.speed_cap == 1.0

@@ -10,7 +10,7 @@ from coego_voice.messages import HazardEvent
 from coego_voice.registry import ManifestError, find_weights, get_spec, load_manifest
 from coego_voice.vlm import GeometricDescriber, make_describer
 from coego_voice.vlm.base import DescriberError
-from tiny_models import IMAGE_TOKENS, build_tiny_smolvlm
+from tiny_models import IMAGE_TOKENS
 
 pytest.importorskip("torch")
 pytest.importorskip("transformers")
@@ -21,8 +21,8 @@ PROMPT = "An obstacle is very close. Briefly describe what it is and its relativ
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return build_tiny_smolvlm(tmp_path_factory.mktemp("tiny") / "tiny-smolvlm")
+def tiny(tiny_smolvlm):
+    return tiny_smolvlm
 
 
 @pytest.fixture(scope="module")

@@ -147,7 +147,7 @@ class DogNode(Node):
         self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
         self.goal = (cfg.goal_x, cfg.goal_y)
         self.remote_sources = set(nav.arbiter.inputs) - {"apf"}
-        self.was_ready = False
+        self.was_ready = self.ever_ready = self._startup_warned = False
         self.frames = 0
         self._last_output = (0.0, 0.0, 0.0)
         self._last_frame_at: float | None = None
@@ -195,6 +195,13 @@ class DogNode(Node):
                     self._publish_color(frame.color)
                 self.publish(self.topics.depth("robot"), frame_to_wire(frame.depth))
         ready = reader.age(now) <= self.cfg.watchdog.sensor_fresh_s
+        if (not self.ever_ready and not ready and not self._startup_warned
+                and now - self.started > self.cfg.watchdog.startup_timeout_s):
+            self._startup_warned = True  # still standing; said once, in the log and health
+            log.error("no robot camera data %.0f s after start (%s); the robot stays put",
+                      now - self.started, reader.last_error or "no frame yet")
+            self.notes.append("no robot camera data since start")
+        self.ever_ready = self.ever_ready or ready
         out = self.arbiter.tick(now)
         twist = guard(self.branch.costmap, out.twist)
         events = list(out.events)
@@ -247,6 +254,7 @@ class HumanNode(Node):
         self.branch = PhoneBranch(cfg.voice.nav)
         self.walking_speed = 0.0
         self.camera_ok = False
+        self.lost_camera = False
         self.rejected_frames = 0
         self.listen(self.topics.output)
 
@@ -261,7 +269,10 @@ class HumanNode(Node):
             if result is None:
                 self.rejected_frames += 1
                 return
-            self.camera_ok = True
+            if not self.camera_ok and self.lost_camera:  # back: say what the phone sees now
+                self.publish(self.topics.coverage, Coverage(lost=result.coverage_lost,
+                                                            pitch_deg=result.pitch_deg))
+            self.camera_ok, self.lost_camera = True, False
             for event in result.events:
                 if isinstance(event, CoverageEvent):
                     self.publish(self.topics.coverage, Coverage(lost=event.lost,
@@ -272,7 +283,7 @@ class HumanNode(Node):
                     origin="phone", hazard=hazard_to_wire(result.hazard)))
         elif self.camera_ok and reader.age(now) > self.cfg.watchdog.sensor_fresh_s:
             # no phone, no view of head height: the dog slows, the voice says so
-            self.camera_ok = False
+            self.camera_ok, self.lost_camera = False, True
             self.notes.append(f"phone camera lost: {reader.last_error}")
             self.publish(self.topics.coverage, Coverage(lost=True, pitch_deg=0.0))
 
