@@ -22,6 +22,7 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter
@@ -43,6 +44,8 @@ from coego_voice.guide import to_arbiter_event
 from coego_voice.messages import ArbiterEvent, ArbiterEventKind
 
 log = logging.getLogger(__name__)
+INBOX_SIZE = 2000  # messages waiting for the loop; beyond, the oldest are dropped (counted)
+
 
 class Node:
     """What every node has: a role, the bus, an encoder, a decoder and an inbox."""
@@ -57,13 +60,13 @@ class Node:
         key = cfg.bus.key()
         self.encoder = Encoder(self.role, key, clock)
         self.decoder = Decoder(key, cfg.bus.max_age_s, clock)
-        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.inbox: queue.Queue = queue.Queue(maxsize=INBOX_SIZE)
         self.wake = threading.Event()  # shared by the nodes of one loop (see `run`)
         self.readers: dict[str, SourceReader] = {}
         self.timer = LoopTimer()
         self.started = clock()
         self.peers: dict[str, float] = {}  # node -> receipt time of its last health
-        self.notes: list[str] = []
+        self.notes: deque[str] = deque(maxlen=20)  # what went wrong lately, for health
         self._health_at = -math.inf
         self.listen(self.topics.health("*"))
 
@@ -71,7 +74,16 @@ class Node:
         """Queue what arrives on `pattern`; `urgent` also wakes the loop at once (an override
         must not wait for the next tick)."""
         def on_message(topic: str, data: bytes) -> None:
-            self.inbox.put((topic, data, self.clock()))
+            item = (topic, data, self.clock())
+            try:
+                self.inbox.put_nowait(item)
+            except queue.Full:  # a stalled loop or a flood: keep the newest
+                self.decoder.rejected["inbox_full"] += 1
+                try:
+                    self.inbox.get_nowait()
+                except queue.Empty:
+                    pass
+                self.inbox.put_nowait(item)
             if urgent:
                 self.wake.set()
 
@@ -105,7 +117,7 @@ class Node:
         return Health(node=self.role, uptime_s=round(now - self.started, 1),
                       sources={name: r.stats() for name, r in self.readers.items()},
                       rejected=dict(self.decoder.rejected), loop_ms=self.timer.summary(),
-                      rss_mb=rss_mb(), notes=list(self.notes[-5:]))
+                      rss_mb=rss_mb(), notes=list(self.notes)[-5:])
 
     def maybe_health(self, now: float) -> None:
         if now - self._health_at < self.cfg.health.period_s:
