@@ -4,8 +4,9 @@ The dog node drives the fake Go2 SDK (tests/fakes, on its PYTHONPATH), which log
 SportClient call to a file; the test watches the bus as an authenticated peer of its own.
 One scenario, in order: APF drives -> a forged brake is ignored (unauthenticated: never
 delivered; authenticated but unsigned: counted) -> the human node's brake stops the robot ->
-killing the human node hands control back to APF -> killing the dog node with SIGTERM sends
-StopMove, and the voice node tells the user.
+`coego status` reads every node's health over the bus -> killing the human node hands
+control back to APF -> killing the dog node with SIGTERM sends StopMove, and the voice node
+tells the user.
 """
 
 from __future__ import annotations
@@ -189,6 +190,16 @@ def test_human_brake_stops_the_robot(rig):
                      "a standing Move")
     assert stand
     wait_for(lambda: any(s.startswith("Stop") for s in rig.said), 5, "the voice to say stop")
+
+
+def test_status_reads_every_node_over_the_bus(rig):
+    env = {**os.environ, "COEGO_BUS_PASSWORD": PASSWORDS["voice"]}
+    out = subprocess.run([sys.executable, "-m", "coego_voice.cli", "status", "--config",
+                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "2.5"],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    for line in ("dog: up", "human: up", "voice: up", "arbiter on phone", "camera robot:"):
+        assert line in out.stdout, out.stdout
 
 
 def test_killing_the_human_node_returns_to_apf(rig):
