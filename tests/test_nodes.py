@@ -187,3 +187,13 @@ def test_phone_camera_lost_slows_the_dog_and_its_return_lifts_the_cap(daemon, tm
     human.readers["phone"].source.cfg.stop_after_s = 0.0  # plugged back in
     run_for([dog, human], 2.0)
     assert dog.arbiter.speed_cap == 1.0
+
+
+def test_sim_robot_carries_its_camera_and_walks(daemon):
+    bus, nodes = daemon(roles=("dog",), robot={"type": "sim"})
+    dog = nodes["dog"]
+    body = dog.driver.robot.body
+    x0 = body.x
+    run_for([dog], 2.0)
+    assert body.x > x0 + 0.2  # the open room: it walked toward the goal
+    assert dog.readers["robot"].source._camera.pose() == pytest.approx(body.pose())

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import signal
 import sys
 import threading
@@ -61,7 +62,6 @@ def build_nodes(cfg: DaemonConfig, roles, bus: Bus, tts: str = "pyttsx3",
             robot = make_robot(cfg.robot)
             if isinstance(robot, SimRobotBackend) and isinstance(camera, SimSource):
                 c = cfg.robot_camera  # the camera rides on the simulated body
-                import math
                 robot.body.x, robot.body.y, robot.body.yaw = c.x, c.y, math.radians(c.yaw_deg)
                 camera.follow(robot.pose)
             nodes.append(DogNode(cfg, bus, camera, robot))
