@@ -155,7 +155,9 @@ class Contacts:
         self.solids = []
         for s in scene.solids:
             lo, hi = _bounds(s)
-            self.solids.append((s, s.sample(spacing), lo, hi))
+            pts = s.sample(spacing)
+            pts = pts[np.argsort(pts[:, 0], kind="stable")]  # by x: a query takes a window
+            self.solids.append((s, pts, np.ascontiguousarray(pts[:, 0]), lo, hi))
         self.release = release
         self.touching: set[tuple[str, int]] = set()
         self.blocked: set[tuple[str, str]] = set()  # ("robot"|"user", "any") while in contact
@@ -172,9 +174,12 @@ class Contacts:
         return new
 
     def _near(self, x, y, reach):
-        for i, (s, pts, lo, hi) in enumerate(self.solids):
+        """(index, solid, its sample points within `reach` of (x, y) along x and y)."""
+        for i, (s, pts, xs, lo, hi) in enumerate(self.solids):
             if lo[0] - reach <= x <= hi[0] + reach and lo[1] - reach <= y <= hi[1] + reach:
-                yield i, s, pts
+                a, b = np.searchsorted(xs, (x - reach, x + reach))
+                window = pts[a:b]
+                yield i, s, window[np.abs(window[:, 1] - y) <= reach]
 
     def _episode(self, key, touching: bool, clear: float) -> bool:
         """True when this is the start of a contact."""
