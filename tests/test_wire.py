@@ -150,3 +150,30 @@ def test_bus_config_errors_name_the_field(tmp_path):
     short.write_text("short")
     with pytest.raises(ConfigError, match="at least 16"):
         BusConfig(key_file=str(short)).key()
+
+
+def test_bus_depth_source_pairs_colour_skips_bad_frames_and_times_out():
+    import cv2
+
+    from coego_nav.bus import Topics
+    from coego_nav.sources import SourceError
+    from coego_nav.wire import Color
+    from coego_voice.daemon.sources import BusDepthSource
+
+    bus, topics, enc = LocalBus(), Topics(), Encoder("dog")
+    cam = BusDepthSource(bus, topics, "robot", Decoder(), timeout_s=0.2)
+    cam.connect()
+    k = Intrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
+    frame = DepthFrame.from_array(np.full((48, 64), 1200, np.uint16), k, 0.0)
+    bad = Depth(frame_id="robot_depth", encoding="z16", width=64, height=48, fx=1.0, fy=1.0,
+                cx=1.0, cy=1.0, data=b"\x00" * 100)
+    ok, jpg = cv2.imencode(".jpg", np.full((48, 64, 3), 200, np.uint8))
+    bus.publish(topics.depth("robot"), enc.encode(bad))
+    bus.publish(topics.color("robot"), enc.encode(Color(frame_id="c", format="jpeg",
+                                                        data=jpg.tobytes())))
+    bus.publish(topics.depth("robot"), enc.encode(frame_to_wire(frame)))
+    got = cam.read()  # the malformed one was dropped by the decoder, the good one kept
+    assert got.depth.data.shape == (48, 64) and got.color is not None
+    assert cam.decoder.rejected == {"malformed": 1}
+    with pytest.raises(SourceError, match="no depth"):
+        cam.read()
