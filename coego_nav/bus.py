@@ -171,7 +171,12 @@ class ZenohBus(Bus):
                               "pip install 'coego[zenoh]'") from None
         self.cfg = cfg
         self._zenoh = zenoh
-        self.session = zenoh.open(zenoh_config(cfg))
+        conf = zenoh_config(cfg)
+        try:
+            self.session = zenoh.open(conf)
+        except Exception as exc:  # zenoh.ZError: a port in use, a bad certificate path, ...
+            raise ConfigError(f"bus: cannot open the Zenoh session ({exc}); check "
+                              f"[bus] listen/connect and zenoh_config") from None
         self._publishers: dict[str, object] = {}
         self._subscribers: list[object] = []
         self._lock = threading.Lock()

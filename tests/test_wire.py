@@ -177,3 +177,17 @@ def test_bus_depth_source_pairs_colour_skips_bad_frames_and_times_out():
     assert cam.decoder.rejected == {"malformed": 1}
     with pytest.raises(SourceError, match="no depth"):
         cam.read()
+
+
+def test_zenoh_session_that_cannot_open_is_a_config_error():
+    pytest.importorskip("zenoh")
+    import socket
+
+    from coego_nav.bus import ZenohBus
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ConfigError, match="cannot open the Zenoh session"):
+            ZenohBus(BusConfig(type="zenoh", listen=[f"tcp/127.0.0.1:{port}"]))
