@@ -156,7 +156,7 @@ class SoundDeviceSink(AudioSink):
 def make_sink(kind: str, wav_dir: str | Path) -> AudioSink:
     """Build the configured sink; `auto` falls back to WAV files, logged once."""
     if kind == "null":
-        return NullSink()
+        return NullSink(keep=0)  # a daemon told to be silent keeps nothing
     if kind == "wav":
         return WavFileSink(wav_dir)
     try:

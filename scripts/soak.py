@@ -88,11 +88,15 @@ def main(argv=None) -> int:
             node.close()
     warm = [(t, m) for t, m in samples if t >= 60] or samples  # after the first minute
     span_min = (warm[-1][0] - warm[0][0]) / 60
+    half = [(t, m) for t, m in samples if t >= samples[-1][0] / 2]  # the second half
+    half_min = (half[-1][0] - half[0][0]) / 60
     loop = dog.timer.summary()
     figures = {"minutes": round((time.monotonic() - t_start) / 60, 2),
                "rss_at_1_min_mb": warm[0][1], "rss_at_end_mb": warm[-1][1],
                "rss_growth_after_1_min_mb_per_min": round((warm[-1][1] - warm[0][1]) / span_min,
                                                           3) if span_min > 0 else None,
+               "rss_growth_second_half_mb_per_min": round((half[-1][1] - half[0][1]) /
+                                                          half_min, 3) if half_min > 0 else None,
                "box_appearances": windows["near"], "appearances_triggered": windows["triggered"],
                "missed": windows["near"] - windows["triggered"], "hazard_onsets": voice.hazards,
                "spoken": voice.loop.counters["spoken"],
