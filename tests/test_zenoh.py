@@ -195,11 +195,14 @@ def test_human_brake_stops_the_robot(rig):
 def test_status_reads_every_node_over_the_bus(rig):
     env = {**os.environ, "COEGO_BUS_PASSWORD": PASSWORDS["voice"]}
     out = subprocess.run([sys.executable, "-m", "coego_voice.cli", "status", "--config",
-                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "2.5"],
+                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "4"],
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     for line in ("dog: up", "human: up", "voice: up", "arbiter on phone", "camera robot:"):
         assert line in out.stdout, out.stdout
+    # the voice node reads the dog's (HMAC-tagged) depth frames over Zenoh
+    voice = rig.health["voice"]
+    assert voice.sources["voice"]["frames"] > 0 and not voice.rejected, voice
 
 
 def test_killing_the_human_node_returns_to_apf(rig):

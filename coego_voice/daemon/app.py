@@ -21,6 +21,7 @@ from pathlib import Path
 
 from coego_nav.bus import Bus, Topics, make_bus
 from coego_nav.config import ConfigError
+from coego_nav.wire import Decoder
 from coego_nav.sources import SourceError
 from coego_voice.daemon.config import DaemonConfig, load_daemon_config
 from coego_voice.daemon.nodes import DogNode, HumanNode, Node, VoiceNode, health_dict, run
@@ -55,21 +56,27 @@ def build_nodes(cfg: DaemonConfig, roles, bus: Bus, tts: str = "pyttsx3",
                 sink: str | None = None, notice=print) -> list[Node]:
     """The nodes for `roles`, their cameras and robot from the config."""
     topics = Topics(cfg.bus.prefix)
+    key = cfg.bus.key()
+
+    def camera(camera_cfg, role: str):
+        # a bus camera decodes with the bus's key: tagged frames are not "malformed"
+        return make_source(camera_cfg, role, bus, topics, Decoder(key, cfg.bus.max_age_s))
+
     nodes: list[Node] = []
     for role in roles:
         if role == "dog":
-            camera = make_source(cfg.robot_camera, "robot", bus, topics)
+            cam = camera(cfg.robot_camera, "robot")
             robot = make_robot(cfg.robot)
-            if isinstance(robot, SimRobotBackend) and isinstance(camera, SimSource):
+            if isinstance(robot, SimRobotBackend) and isinstance(cam, SimSource):
                 c = cfg.robot_camera  # the camera rides on the simulated body
                 robot.body.x, robot.body.y, robot.body.yaw = c.x, c.y, math.radians(c.yaw_deg)
-                camera.follow(robot.pose)
-            nodes.append(DogNode(cfg, bus, camera, robot))
+                cam.follow(robot.pose)
+            nodes.append(DogNode(cfg, bus, cam, robot))
         elif role == "human":
-            nodes.append(HumanNode(cfg, bus, make_source(cfg.phone_camera, "phone", bus, topics)))
+            nodes.append(HumanNode(cfg, bus, camera(cfg.phone_camera, "phone")))
         elif role == "voice":
-            camera = make_source(cfg.voice_camera, "voice", bus, topics)
-            nodes.append(VoiceNode(cfg, bus, camera, build_voice_loop(cfg, tts, sink, notice)))
+            nodes.append(VoiceNode(cfg, bus, camera(cfg.voice_camera, "voice"),
+                                   build_voice_loop(cfg, tts, sink, notice)))
         else:
             raise ConfigError(f"unknown node {role!r}; known: {', '.join(ROLES)}")
     return nodes

@@ -22,7 +22,7 @@ import math
 import queue
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter
@@ -114,9 +114,13 @@ class Node:
         raise NotImplementedError
 
     def health(self, now: float) -> Health:
+        rejected = Counter(self.decoder.rejected)
+        for reader in self.readers.values():  # a bus camera has its own decoder
+            rejected.update(getattr(reader.source, "decoder", None) and
+                            reader.source.decoder.rejected or {})
         return Health(node=self.role, uptime_s=round(now - self.started, 1),
                       sources={name: r.stats() for name, r in self.readers.items()},
-                      rejected=dict(self.decoder.rejected), loop_ms=self.timer.summary(),
+                      rejected=dict(rejected), loop_ms=self.timer.summary(),
                       rss_mb=rss_mb(), notes=list(self.notes)[-5:])
 
     def maybe_health(self, now: float) -> None:

@@ -111,6 +111,7 @@ class BusDepthSource(DepthSource):
         self.timeout_s = timeout_s
         self._queue: queue.Queue = queue.Queue(maxsize=2)
         self._color: tuple[bytes, float] | None = None
+        self._paired: tuple[bytes, ColorFrame] | None = None  # the last colour decoded
         self._subscribed = False
         self._connected = False
         self.bad_frames = 0
@@ -166,6 +167,8 @@ class BusDepthSource(DepthSource):
 
         if color is None or received - color[1] > self.COLOR_PAIRING_S:
             return None
+        if self._paired is not None and self._paired[0] is color[0]:
+            return self._paired[1]  # a depth frame that overtook its colour: the last one again
         msg = self.decoder.decode(color[0], color[1])
         if not isinstance(msg, Color):
             return None
@@ -173,7 +176,9 @@ class BusDepthSource(DepthSource):
         if bgr is None:
             self.bad_frames += 1
             return None
-        return ColorFrame(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), received, msg.frame_id)
+        frame = ColorFrame(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), received, msg.frame_id)
+        self._paired = (color[0], frame)
+        return frame
 
     def close(self) -> None:
         self._connected = False
