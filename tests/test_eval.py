@@ -101,6 +101,7 @@ def test_similarity_with_a_sentence_encoder(sim_set, tmp_path):
     ("labels", "side must be one of"),
     ("frame", "is missing"),
     ("prompt", "unknown prompt 'nope'"),
+    ("model", "unknown model 'nope'"),
 ])
 def test_bad_inputs_are_clear_errors_and_write_nothing(sim_set, tmp_path, capsys, breakage,
                                                        message):
@@ -112,13 +113,15 @@ def test_bad_inputs_are_clear_errors_and_write_nothing(sim_set, tmp_path, capsys
         path.write_text(path.read_text().replace('side = "', 'side = "up'))
     elif breakage == "frame":
         (broken / "depth" / "000004.png").unlink()
-    else:
+    elif breakage == "prompt":
         extra = ["--prompts", "paper,nope"]
+    else:
+        extra = ["--model", "geometric,nope"]
     out = tmp_path / "out"
     assert run(broken, out, *extra) == 2
     err = capsys.readouterr().err
     assert message in err
-    if breakage != "prompt":
+    if breakage in ("labels", "frame"):
         assert ("000002.toml" if breakage == "labels" else "000004.toml") in err
     assert not out.exists()
     assert not list(tmp_path.glob(".out.*"))

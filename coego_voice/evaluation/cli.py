@@ -23,6 +23,7 @@ from pathlib import Path
 
 from coego_voice.evaluation.dataset import EvalSetError, load_eval_set
 from coego_voice.prompts import PromptError, load_prompt, prompt_names
+from coego_voice.registry import ManifestError, get_spec
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -68,10 +69,14 @@ def eval_main(argv=None) -> int:
         eval_set = load_eval_set(args.dataset)
         prompts = _prompts(args.prompts)
         models = [m.strip() for m in args.model.split(",") if m.strip()]
+        if not models:
+            raise EvalSetError("--model names no model")
         if args.model_path and len(models) != 1:
             raise EvalSetError("--model-path goes with a single --model")
+        for model in models:
+            get_spec(model)  # an unknown id is an error now, not after the first prompt
         _check_out(args.out)
-    except (EvalSetError, PromptError) as exc:
+    except (EvalSetError, PromptError, ManifestError) as exc:
         print(f"coego eval-prompts: {exc}", file=sys.stderr)
         return 2
     from coego_voice.evaluation.report import markdown, summarize
