@@ -170,7 +170,6 @@ class ZenohBus(Bus):
             raise ConfigError("bus.type = 'zenoh' needs Eclipse Zenoh: "
                               "pip install 'coego[zenoh]'") from None
         self.cfg = cfg
-        self._zenoh = zenoh
         conf = zenoh_config(cfg)
         try:
             self.session = zenoh.open(conf)

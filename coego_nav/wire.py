@@ -191,6 +191,12 @@ class Encoder:
         return data + sign(self.key, data) if self.key else data
 
 
+def to_builtins(msg) -> dict:
+    """A message as a plain dict of JSON-ready values (for files and recordings)."""
+    return msgspec.to_builtins({f: getattr(msg, f) for f in msg.__struct_fields__},
+                               enc_hook=str)
+
+
 def sign(key: bytes, data: bytes) -> bytes:
     return hmac.new(key, data, hashlib.sha256).digest()[:TAG_BYTES]
 
@@ -229,9 +235,7 @@ def check(msg: Message) -> None:
         if abs(msg.vx) > MAX_SPEED or abs(msg.vy) > MAX_SPEED or abs(msg.wz) > MAX_TURN:
             raise Rejected("out_of_range", f"velocity ({msg.vx:.2f}, {msg.vy:.2f}, {msg.wz:.2f})"
                                            f" beyond {MAX_SPEED} m/s, {MAX_TURN} rad/s")
-    if isinstance(msg, (Command, ArbiterChange)):
-        _check_hazard(msg.hazard)
-    elif isinstance(msg, HazardReport):
+    if isinstance(msg, (Command, ArbiterChange, HazardReport)):
         _check_hazard(msg.hazard)
     elif isinstance(msg, Coverage) and not _finite(msg.pitch_deg):
         raise Rejected("non_finite", "coverage pitch")

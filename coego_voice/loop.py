@@ -20,7 +20,7 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 
-import numpy as np
+import numpy as np  # noqa: F401 - used by the docstring example
 
 from coego_nav.depth import ColorFrame, DepthFrame, DepthFrameError
 from coego_nav.geometry import Intrinsics

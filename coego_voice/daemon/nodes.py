@@ -34,7 +34,7 @@ from coego_nav.safety import guard
 from coego_nav.wire import (
     ArbiterChange, Color, Command, Coverage, Decoder, Encoder, Estop, HazardReport, Health,
     Narration, RobotOutput, command_from_wire, command_to_wire, frame_to_wire, hazard_from_wire,
-    hazard_to_wire,
+    hazard_to_wire, to_builtins,
 )
 from coego_voice.daemon.config import DaemonConfig
 from coego_voice.daemon.health import LoopTimer, rss_mb, write_health_file
@@ -116,8 +116,9 @@ class Node:
     def health(self, now: float) -> Health:
         rejected = Counter(self.decoder.rejected)
         for reader in self.readers.values():  # a bus camera has its own decoder
-            rejected.update(getattr(reader.source, "decoder", None) and
-                            reader.source.decoder.rejected or {})
+            decoder = getattr(reader.source, "decoder", None)
+            if decoder is not None:
+                rejected.update(decoder.rejected)
         return Health(node=self.role, uptime_s=round(now - self.started, 1),
                       sources={name: r.stats() for name, r in self.readers.items()},
                       rejected=dict(rejected), loop_ms=self.timer.summary(),
@@ -142,10 +143,7 @@ class Node:
 
 
 def health_dict(h: Health) -> dict:
-    import msgspec
-
-    out = {f: getattr(h, f) for f in h.__struct_fields__}
-    return msgspec.to_builtins(out)
+    return to_builtins(h)
 
 
 class DogNode(Node):
@@ -271,7 +269,6 @@ class HumanNode(Node):
         self.walking_speed = 0.0
         self.camera_ok = False
         self.lost_camera = False
-        self.rejected_frames = 0
         self.listen(self.topics.output)
 
     def step(self, now: float) -> None:
@@ -282,8 +279,7 @@ class HumanNode(Node):
         frame = reader.take()
         if frame is not None:
             result = self.branch.process(frame.depth, frame.gravity, self.walking_speed)
-            if result is None:
-                self.rejected_frames += 1
+            if result is None:  # the phone branch counts and logs why
                 return
             if not self.camera_ok and self.lost_camera:  # back: say what the phone sees now
                 self.publish(self.topics.coverage, Coverage(lost=result.coverage_lost,

@@ -34,14 +34,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
-import msgspec
 import numpy as np
 
 from coego_nav.bus import Bus, Topics
 from coego_nav.depth import ColorFrame, DepthFrame
 from coego_nav.geometry import Intrinsics
 from coego_nav.sources import SourceFrame
-from coego_nav.wire import Color, Decoder, Depth
+from coego_nav.wire import Color, Decoder, Depth, to_builtins
 from coego_voice.daemon.sources import PlaybackSource
 
 log = logging.getLogger(__name__)
@@ -159,9 +158,7 @@ class Recorder:
                          "format": msg.format, "data": base64.b64encode(msg.data).decode()}, ns)
         else:
             cls = type(msg)
-            obj = msgspec.to_builtins({f: getattr(msg, f) for f in cls.__struct_fields__},
-                                      enc_hook=str)
-            self._write(topic, f"coego.{cls.__name__}", message_schema(cls), obj, ns)
+            self._write(topic, f"coego.{cls.__name__}", message_schema(cls), to_builtins(msg), ns)
 
     def _run(self) -> None:
         while True:

@@ -285,7 +285,6 @@ class SourceReader:
         self.dropped = 0  # frames replaced before the loop took them
         self.errors = 0
         self.last_error = ""
-        self.ended = False
         self._latest: SourceFrame | None = None
         self._last_at: float | None = None
         self._times: deque[float] = deque(maxlen=30)
@@ -318,7 +317,6 @@ class SourceReader:
                 frame = self.source.read()
             except SourceEnded as exc:
                 self._failed(str(exc))
-                self.ended = True
                 return
             except Exception as exc:  # SourceError, an SDK's RuntimeError, a bad frame
                 self._failed(f"{type(exc).__name__}: {exc}")
