@@ -4,7 +4,9 @@
 - Repulsion (Khatib): `eta (1/rho - 1/rho0) / rho^2` away from the nearest obstacle cell in each
   of `sectors` angular sectors around the robot, rho being the clearance from the robot's body.
   One term per sector, not per cell, so a long wall pushes no harder than a post, and the two
-  walls of a corridor balance instead of flipping the force from side to side.
+  walls of a corridor balance instead of flipping the force from side to side. The phone's
+  human-height layer pushes the same way, with the user's half-width for the robot's radius:
+  its marks sit where the robot's centre would walk the *user* into a hazard.
 - Local minima are APF's known failure: an obstacle dead ahead on the goal line (the forces
   cancel), a U-shaped trap, a narrow passage where the robot stalls or oscillates. They are
   detected (net force small against the attraction, or too little progress over a window) and
@@ -38,6 +40,7 @@ UNREACHABLE_WITHIN = 0.15  # m: the best reachable cell is this near, yet the go
 MIN_ESCAPE_S = 1.0  # an escape lasts at least this long, so it does not flicker on and off
 REPLAN_S = 0.2  # the escape's search reruns at 5 Hz; the subgoal holds still in between
 SIGHT_KNOWN = 2.0  # m of the line to the goal that must be on the map to call it in sight
+UNSEEN_WEIGHT = 6.0  # extra search weight of a cell never in view (inflation adds at most 4)
 SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell, or a
 # human-height hazard's core
 
@@ -129,10 +132,12 @@ class ApfPlanner:
             return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "arrived", dist)
         obstacles = grid.obstacle_points()
         f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
+        human = grid.human_points()
+        if len(human):  # the user's hazards push like the robot's own, at the user's width
+            f_rep = f_rep + repulsion(human, cfg, grid.cfg.human_half_width)
         f_att = attraction(goal, cfg)
         total = f_att + f_rep
-        if self._escape is None and (self._stuck(total, f_att, dist, now)
-                                     or self._line_blocked(grid, goal, dist)):
+        if self._escape is None and self._stuck(total, f_att, dist, now):
             self._escape = (now, dist)
             self.escapes += 1
         detail = ""
@@ -197,18 +202,6 @@ class ApfPlanner:
                        tuple(map(float, f_rep)), "escape", dist, (float(sub[0]), float(sub[1])),
                        detail="following a searched path")
 
-    def _line_blocked(self, grid: Costmap, goal: np.ndarray, dist: float) -> bool:
-        """The straight way to the goal crosses a human-height hazard within the map: the
-        field would walk the user into it, so the search takes over before, not after."""
-        if not grid.human_cost.any():
-            return False
-        start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
-        ahead = goal * min(1.0, SIGHT_KNOWN / max(dist, 1e-9))
-        far = self._goal_cell(grid, ahead)
-        i, j = start
-        human = grid.human_cost
-        return not segment_clear(human, (i, j), far, SIGHT_BELOW)
-
     @staticmethod
     def _known_toward(grid: Costmap, goal: np.ndarray, dist: float) -> float:
         """How far (m) the straight line toward the goal stays on the local map: a clear line
@@ -232,10 +225,13 @@ class ApfPlanner:
         if self._sub is not None and now - self._sub[2] < REPLAN_S:
             dx, dy = self._sub[0] - px, self._sub[1] - py
             return np.array([c * dx + s * dy, -s * dx + c * dy])
-        extra = None
+        # what the camera has not seen may be a wall it has not seen: going there costs more
+        # than hugging a known obstacle, so a path leaves through the seen gap, not round
+        # the back of a wall whose near end is still out of view
+        extra = np.where(grid.known, 0.0, UNSEEN_WEIGHT)
         if self._side:  # stay on the side chosen first, or a symmetric trap makes it dither
             across = goal[0] * grid.cell_y - goal[1] * grid.cell_x
-            extra = np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
+            extra = extra + np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
         path = path_toward(grid.cost, start, goal_ij, extra=extra)
         res = grid.cfg.resolution
         if float(np.hypot(*np.subtract(path[-1], start))) * res <= UNREACHABLE_WITHIN:

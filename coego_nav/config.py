@@ -118,7 +118,7 @@ class CostmapConfig:
     inscribed_radius: float = 0.35  # Go2: 0.70 x 0.31 m; half its length is what swings
     inflation_radius: float = 0.80
     cost_scaling_factor: float = 3.0
-    persistence_s: float = 3.0  # how long cells outside the camera's view are remembered
+    persistence_s: float = 3.0  # how long (moving) cells outside the camera's view are kept
     human_half_width: float = 0.30  # inflation of the phone's human-height hazards
     human_persistence_s: float = 4.0  # the robot's camera cannot clear them: they fade
 

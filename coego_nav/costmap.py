@@ -28,6 +28,7 @@ from coego_nav.config import CostmapConfig
 
 LETHAL, INSCRIBED = 254, 253
 HUMAN_MAX = 252  # the human-height layer's highest cost in the combined map
+STILL_M, STILL_RAD = 1e-3, 1e-3  # odometry steps below these, per update, are standing still
 
 
 def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
@@ -93,11 +94,15 @@ class Costmap:
         self.cell_x, self.cell_y = np.meshgrid(xs, ys, indexing="ij")  # (nx, ny) centres
         self._seen = _OdomMemory(res)  # when each odometry-frame cell last held an obstacle
         self._marked = _OdomMemory(res)  # ... and a human-height hazard
+        self._viewed = _OdomMemory(res)  # ... and was in the camera's view
         self.pose = (0.0, 0.0, 0.0)  # F_R in the odometry frame, from the `shift` calls
-        self._now = 0.0
+        self._now = 0.0  # seconds of updates: the human-height layer fades on this clock
+        self._moving_now = 0.0  # ... of updates with the robot moving: the obstacles' clock
+        self._moved = False  # since the last update
         self._human = np.zeros((self.nx, self.ny), bool)
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
+        self.known = np.zeros((self.nx, self.ny), bool)  # in view within `persistence_s`
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
         self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
@@ -148,6 +153,8 @@ class Costmap:
         px, py, yaw = self.pose
         c, s = math.cos(yaw), math.sin(yaw)
         self.pose = (px + c * dx - s * dy, py + s * dx + c * dy, yaw + dyaw)
+        if math.hypot(dx, dy) > STILL_M or abs(dyaw) > STILL_RAD:
+            self._moved = True
 
     def _odom_cells(self) -> tuple[np.ndarray, np.ndarray]:
         """Odometry-frame coordinates of every cell centre of the rolling grid."""
@@ -162,16 +169,25 @@ class Costmap:
         self.update_seen(self.project(points_base), stamp, dt)
 
     def update_seen(self, seen: np.ndarray, stamp: float | None = None, dt: float = 0.0) -> None:
-        """`update` with this frame's occupied cells already projected (see `project_xy`)."""
+        """`update` with this frame's occupied cells already projected (see `project_xy`).
+
+        What left the view is remembered for `persistence_s` of *moving* time: a robot that
+        stands still (braked, or pressed against a wall) keeps the wall beside it, which its
+        camera cannot see and which it would otherwise forget and step into."""
         self._now += float(dt)
+        if self._moved:
+            self._moving_now += float(dt)
+            self._moved = False
         ox, oy = self._odom_cells()
-        self._seen.follow(self.pose[0], self.pose[1])
-        self._marked.follow(self.pose[0], self.pose[1])
+        for memory in (self._seen, self._marked, self._viewed):
+            memory.follow(self.pose[0], self.pose[1])
         idx = self._seen.index(ox, oy)
         view = np.ones_like(seen) if self._visible is None else self._visible
         self._seen.last[idx[0][view], idx[1][view]] = -np.inf  # in view: forget, then see
-        self._seen.last[idx[0][seen], idx[1][seen]] = self._now
-        self.obstacles = self._now - self._seen.last[idx] <= self.cfg.persistence_s
+        self._seen.last[idx[0][seen], idx[1][seen]] = self._moving_now
+        self.obstacles = self._moving_now - self._seen.last[idx] <= self.cfg.persistence_s
+        self._viewed.last[idx[0][view], idx[1][view]] = self._moving_now
+        self.known = self._moving_now - self._viewed.last[idx] <= self.cfg.persistence_s
         self._human = self._now - self._marked.last[self._marked.index(ox, oy)] \
             <= self.cfg.human_persistence_s
         self.stamp = stamp
@@ -198,8 +214,9 @@ class Costmap:
 
     def clear(self) -> None:
         """Forget everything (a new scene, or the robot was carried)."""
-        self._seen.last[:] = -np.inf
-        self._marked.last[:] = -np.inf
+        for memory in (self._seen, self._marked, self._viewed):
+            memory.last[:] = -np.inf
+        self.known[:] = False
         self._human[:] = False
         self.obstacles[:] = False
         self._inflate()
@@ -229,4 +246,10 @@ class Costmap:
         """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into; the
         human-height layer steers the search, it does not push the robot)."""
         mask = self.obstacles
+        return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)
+
+    def human_points(self) -> np.ndarray:
+        """(N, 2) F_R centres of the human-height layer's marked cells (where the robot's
+        centre would lead the user into a hazard), before inflation."""
+        mask = self._human
         return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)

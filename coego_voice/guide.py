@@ -22,10 +22,12 @@ from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
-from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange, VelocityCommand
+from coego_nav.messages import (
+    ChangeReason, CoverageEvent, SourceChange, Twist, VelocityCommand,
+)
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
-from coego_nav.safety import guard
+from coego_nav.safety import CommandGuard
 from coego_voice.loop import VoiceLoop
 from coego_voice.messages import ArbiterEvent, ArbiterEventKind
 
@@ -68,6 +70,7 @@ class Guide:
         self.arbiter = Arbiter(cfg.nav.arbiter, clock)
         self.plan_around_human_hazards = plan_around_human_hazards
         self._phone_zone = "inactive"
+        self.guard = CommandGuard()
         self.guarded = 0  # ticks whose command the collision guard cut down
         self._turns: deque[tuple[float, float]] = deque(maxlen=90)  # (time, dyaw) per frame
 
@@ -106,10 +109,12 @@ class Guide:
         if self.plan_around_human_hazards and self._headings_aligned():
             self.robot.add_human_points(result.overhead_xy, inflate=False)
         command = result.command
-        if self.plan_around_human_hazards and result.zone == "evade":
-            # the planner now steers around what the phone sees; the phone only brakes
+        if self.plan_around_human_hazards and result.zone == "brake" \
+                and result.command.twist != Twist():
+            # held at a brake: the planner, which now has the hazard on its map, leads the
+            # pair round it; the phone's blind sidestep would fight it
             command = VelocityCommand(command.stamp, command.source, command.twist, False,
-                                      "evade left to the planner", command.hazard)
+                                      "step aside left to the planner", command.hazard)
         self.arbiter.submit(command, self.clock())
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
                 and result.zone != "inactive" and result.hazard is not None):
@@ -131,7 +136,7 @@ class Guide:
         """One arbiter cycle; its source changes go to the narrator. The output passes the
         robot's own collision guard (an override must not drive it into what it sees)."""
         out = self.arbiter.tick(self.clock() if now is None else now)
-        safe = guard(self.robot.costmap, out.twist)
+        safe = self.guard(self.robot.costmap, out.twist, out.selected)
         if safe != out.twist:
             self.guarded += 1
             out = ArbiterOutput(out.stamp, safe, out.selected, out.braking, out.events)

@@ -49,16 +49,20 @@ def test_inflation_follows_nav2():
         CostmapConfig(inscribed_radius=0.5, inflation_radius=0.3)
 
 
-def test_memory_follows_odometry_and_fades_outside_the_view():
+def test_memory_follows_odometry_and_fades_outside_the_view_only_while_moving():
     grid = Costmap(CostmapConfig(persistence_s=1.0))
     grid.set_view(math.radians(90))  # looking ahead, +-45 degrees
     grid.update(np.array([[1.0, 0.0, 0.3]]), dt=0.1)
     grid.shift(0.0, 0.0, math.pi / 2)  # turned left on the spot: the box is now on the right
     grid.update(np.zeros((0, 3)), dt=0.1)
     assert grid.cost_at(0.0, -1.0) >= INSCRIBED and grid.cost_at(1.0, 0.0) == 0  # +-1 cell
-    for _ in range(12):  # 1.2 s without seeing it
+    for _ in range(12):  # 1.2 s standing still: what it cannot see beside it stays
         grid.update(np.zeros((0, 3)), dt=0.1)
-    assert grid.cost_at(0.0, -1.0) == 0
+    assert grid.cost_at(0.0, -1.0) >= INSCRIBED
+    for _ in range(12):  # 1.2 s walking on (12 cm) without seeing it: forgotten
+        grid.shift(0.01, 0.0, 0.0)
+        grid.update(np.zeros((0, 3)), dt=0.1)
+    assert grid.cost_at(-0.12, -1.0) == 0 and not grid.obstacles.any()
     grid.update(np.array([[1.0, 0.0, 0.3]]), dt=0.1)
     grid.update(np.zeros((0, 3)), dt=0.1)  # in view and not seen again: cleared at once
     assert grid.cost_at(1.0, 0.0) == 0

@@ -30,7 +30,7 @@ from coego_nav.bus import Bus, Topics
 from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
 from coego_nav.reactive import PhoneBranch
 from coego_nav.robot_branch import RobotBranch
-from coego_nav.safety import guard
+from coego_nav.safety import CommandGuard
 from coego_nav.wire import (
     ArbiterChange, Color, Command, Coverage, Decoder, Encoder, Estop, HazardReport, Health,
     Narration, RobotOutput, command_from_wire, command_to_wire, frame_to_wire, hazard_from_wire,
@@ -158,6 +158,7 @@ class DogNode(Node):
         self.readers["robot"] = SourceReader(camera, clock=clock)
         self.branch = RobotBranch(nav, cfg.voice.mount.to_mount())
         self.arbiter = Arbiter(nav.arbiter, clock)
+        self.guard = CommandGuard()  # the collision guard, with its sidestep memory
         self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
         self.goal = (cfg.goal_x, cfg.goal_y)
         self.remote_sources = set(nav.arbiter.inputs) - {"apf"}
@@ -217,7 +218,7 @@ class DogNode(Node):
             self.notes.append("no robot camera data since start")
         self.ever_ready = self.ever_ready or ready
         out = self.arbiter.tick(now)
-        twist = guard(self.branch.costmap, out.twist)
+        twist = self.guard(self.branch.costmap, out.twist, out.selected)
         events = list(out.events)
         if self.was_ready and not ready:
             # blind: stand, and say why, whatever source was driving
