@@ -71,7 +71,9 @@ def guard(grid: Costmap, twist: Twist, horizon: float = 0.8, steps: int = 6,
     if len(obstacles) == 0:
         return twist
     here = float(clearance(obstacles, np.zeros((1, 2)))[0])
-    need = min(grid.cfg.inscribed_radius, here)  # already inside: no nearer
+    # already inside: no nearer, give or take half a cell (distances are to cell centres);
+    # over the whole horizon, so at most a creep of res / 2 per 0.8 s gets through
+    need = min(grid.cfg.inscribed_radius, here - grid.cfg.resolution / 2)
     safe = _scaled(obstacles, twist, need, horizon, steps)
     if mirror and twist.vy != 0.0 and safe != twist:
         other = _scaled(obstacles, Twist(twist.vx, -twist.vy, -twist.wz), need, horizon, steps)
@@ -99,6 +101,5 @@ class CommandGuard:
                 return safe
             self._flipped_side = 0.0  # that side closed too: judge both afresh
         safe = guard(grid, twist, mirror=True)
-        if np.sign(safe.vy) == -side:
-            self._flipped_side = side
+        self._flipped_side = side if np.sign(safe.vy) == -side else 0.0
         return safe
