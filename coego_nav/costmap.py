@@ -243,8 +243,7 @@ class Costmap:
         return int(self.cost[i, j]) if self.inside(i, j) else 0
 
     def obstacle_points(self) -> np.ndarray:
-        """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into; the
-        human-height layer steers the search, it does not push the robot)."""
+        """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into)."""
         mask = self.obstacles
         return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)
 

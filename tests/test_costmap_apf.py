@@ -206,3 +206,45 @@ def test_phone_hazards_become_a_human_height_layer_in_the_robot_frame():
     assert grid.cost_at(x, y) == HUMAN_MAX
     grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s)  # ... then fades
     assert grid.cost_at(x, y) == 0
+
+
+def test_known_cells_are_those_in_view_and_fade_only_while_moving():
+    grid = Costmap(CostmapConfig(persistence_s=1.0))
+    grid.set_view(math.radians(90))
+    grid.update(np.zeros((0, 3)), dt=0.1)
+    assert grid.known[grid.to_cell(1.5, 0.0)] and not grid.known[grid.to_cell(0.5, 1.5)]
+    grid.shift(0.0, 0.0, math.pi)  # turned round: what was ahead is behind, remembered
+    for _ in range(5):
+        grid.update(np.zeros((0, 3)), dt=0.1)
+    assert grid.known[grid.to_cell(-0.8, 0.0)]
+    for _ in range(12):
+        grid.shift(0.01, 0.0, 0.0)
+        grid.update(np.zeros((0, 3)), dt=0.1)
+    assert not grid.known[grid.to_cell(-0.9, 0.0)]
+
+
+def test_the_escape_leaves_through_the_seen_gap_not_round_an_unseen_wall_end():
+    """A wall ahead, its left end beyond the camera's view: round that end looks free only
+    because nobody has looked; the gap on the right has been seen to be free."""
+    grid = Costmap(CostmapConfig())
+    grid.set_view(math.radians(90))
+    ys = np.concatenate([np.arange(-0.3, 1.3, 0.025), np.arange(-2.0, -1.2, 0.025)])
+    grid.update(np.stack([np.full(len(ys), 1.2), ys, np.full(len(ys), 0.3)], 1))
+    assert not grid.known[grid.to_cell(0.5, 1.5)]
+    planner = ApfPlanner(ApfConfig(), 0.35)
+    goal = np.array([6.0, 0.6])
+    start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
+    sub = planner._subgoal(grid, goal, planner._goal_cell(grid, goal), start, 0.0)
+    assert -1.2 < sub[1] < -0.3 and sub[0] > 0.8  # into the seen gap
+
+
+def test_human_height_marks_push_the_robot_at_the_users_width():
+    grid = Costmap(CostmapConfig())
+    grid.update(np.zeros((0, 3)))
+    planner = ApfPlanner(ApfConfig(), 0.35)
+    free = planner.plan(grid, (3.0, 0.0), now=0.0)
+    grid.mark_human(np.array([[0.8, 0.15]]))  # a lamp's mark ahead, a little to the left
+    pushed = ApfPlanner(ApfConfig(), 0.35).plan(grid, (3.0, 0.0), now=0.0)
+    assert free.repulsion == (0.0, 0.0)
+    assert pushed.repulsion[0] < 0 and pushed.repulsion[1] < 0  # back and to the right
+    assert grid.obstacles.sum() == 0  # the robot's own layer is untouched
