@@ -22,9 +22,7 @@ from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
-from coego_nav.messages import (
-    ChangeReason, CoverageEvent, SourceChange, Twist, VelocityCommand,
-)
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange, VelocityCommand
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
 from coego_nav.safety import CommandGuard
@@ -109,12 +107,10 @@ class Guide:
         if self.plan_around_human_hazards and self._headings_aligned():
             self.robot.add_human_points(result.overhead_xy, inflate=False)
         command = result.command
-        if self.plan_around_human_hazards and result.zone == "brake" \
-                and result.command.twist != Twist():
-            # held at a brake: the planner, which now has the hazard on its map, leads the
-            # pair round it; the phone's blind sidestep would fight it
+        if self.plan_around_human_hazards and result.zone == "evade":
+            # the planner now steers around what the phone sees; the phone only brakes
             command = VelocityCommand(command.stamp, command.source, command.twist, False,
-                                      "step aside left to the planner", command.hazard)
+                                      "evade left to the planner", command.hazard)
         self.arbiter.submit(command, self.clock())
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
                 and result.zone != "inactive" and result.hazard is not None):

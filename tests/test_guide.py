@@ -129,19 +129,3 @@ def test_bad_phone_frames_are_counted_and_the_loop_goes_on():
     assert any(r["event"] == "phone_rejected" for r in guide.records)
     assert run(guide, clock, 0.5)[-1].selected == "apf"
 
-
-def test_a_held_brake_steps_aside_in_coego_and_leaves_it_to_the_planner_when_fused():
-    """After `brake_hold_s` the phone steps the pair aside blind; with its hazards on the
-    robot's map (coego_fused) the planner leads round instead, and the brake itself holds."""
-    outcomes = {}
-    for fused in (False, True):
-        clock = Clock()
-        guide = Guide.for_tests(clock=clock, plan_around_human_hazards=fused)
-        run(guide, clock, 1.0)
-        braking = run(guide, clock, 0.5, phone_boxes=[LAMP])
-        assert braking[-1].selected == "phone" and braking[-1].twist == braking[0].twist
-        assert braking[-1].twist.vx == 0.0 and braking[-1].twist.vy == 0.0
-        held = run(guide, clock, 1.5, phone_boxes=[LAMP])
-        outcomes[fused] = held[-1]
-    assert outcomes[False].selected == "phone" and outcomes[False].twist.vy != 0.0
-    assert outcomes[True].selected == "apf"
