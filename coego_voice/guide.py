@@ -32,6 +32,7 @@ from coego_voice.messages import ArbiterEvent, ArbiterEventKind
 
 ALIGN_WINDOW_S = 1.0
 ALIGN_MAX_TURN = math.radians(15)
+ZONE_SAY_S = 2.0  # at most one spoken brake <-> evade change within an override per this
 
 
 def to_arbiter_event(change: SourceChange, inputs) -> ArbiterEvent | None:
@@ -68,6 +69,7 @@ class Guide:
         self.arbiter = Arbiter(cfg.nav.arbiter, clock)
         self.plan_around_human_hazards = plan_around_human_hazards
         self._phone_zone = "inactive"
+        self._zone_said_at = -math.inf
         self.guard = CommandGuard()
         self.guarded = 0  # ticks whose command the collision guard cut down
         self._turns: deque[tuple[float, float]] = deque(maxlen=90)  # (time, dyaw) per frame
@@ -112,9 +114,14 @@ class Guide:
             command = VelocityCommand(command.stamp, command.source, command.twist, False,
                                       "evade left to the planner", command.hazard)
         self.arbiter.submit(command, self.clock())
+        now = self.clock()
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
-                and result.zone != "inactive" and result.hazard is not None):
-            # brake <-> evade within one override: the same source, a new thing to say
+                and result.zone != "inactive" and result.hazard is not None
+                and now - self._zone_said_at >= ZONE_SAY_S):
+            # brake <-> evade within one override: the same source, a new thing to say; a
+            # hazard hovering at the stop distance flips the zone frame by frame, and saying
+            # each flip would drown the user, so at most one such change per ZONE_SAY_S
+            self._zone_said_at = now
             self.voice.on_arbiter(ArbiterEvent(self.clock(), ArbiterEventKind.OVERRIDE_STARTED,
                                                result.command.braking, result.command.reason,
                                                result.hazard.side, result.hazard.band))

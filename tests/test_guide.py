@@ -129,3 +129,17 @@ def test_bad_phone_frames_are_counted_and_the_loop_goes_on():
     assert any(r["event"] == "phone_rejected" for r in guide.records)
     assert run(guide, clock, 0.5)[-1].selected == "apf"
 
+
+
+def test_a_hazard_hovering_at_the_stop_distance_is_not_said_frame_by_frame():
+    """Brake and evade alternate as the hazard hovers at the stop distance: the zone change
+    within one override is said at most once per ZONE_SAY_S, not at every frame."""
+    guide, clock = new_guide()
+    run(guide, clock, 1.0)
+    near = ((0.75, -0.3, 1.45), (1.0, 0.3, 1.7))  # inside the 0.8 m stop distance
+    far = ((0.9, -0.3, 1.45), (1.15, 0.3, 1.7))  # in the warning zone
+    for k in range(60):  # 2 s of frames, the zone flipping at each
+        outs = run(guide, clock, 1 / 30, phone_boxes=[near if k % 2 else far])
+        assert outs[-1].selected == "phone"
+    said = [t for t in spoken(guide) if "obstacle" in t]
+    assert 1 <= len(said) <= 3, said
