@@ -173,8 +173,9 @@ def test_coego_has_fewer_user_collisions_than_robot_only(study):
 
 
 @pytest.mark.xfail(reason="known product failure, reported in the issue note: with the phone "
-                          "in the loop the robot stalls near obstacles and the fused trials "
-                          "time out, so they are not shorter than coego", strict=False)
+                          "in the loop the pair still stalls at the phone's brake-and-sidestep "
+                          "near hazards; the fused trials are not reliably shorter than coego's "
+                          "and not fewer in user collisions", strict=False)
 def test_coego_fused_no_more_collisions_and_faster_than_coego(study):
     def total(cond, key):
         return sum(getattr(r, key) for r in study[cond])
