@@ -122,7 +122,7 @@ class Guide:
             # hazard hovering at the stop distance flips the zone frame by frame, and saying
             # each flip would drown the user, so at most one such change per ZONE_SAY_S
             self._zone_said_at = now
-            self.voice.on_arbiter(ArbiterEvent(self.clock(), ArbiterEventKind.OVERRIDE_STARTED,
+            self.voice.on_arbiter(ArbiterEvent(now, ArbiterEventKind.OVERRIDE_STARTED,
                                                result.command.braking, result.command.reason,
                                                result.hazard.side, result.hazard.band))
         self._phone_zone = result.zone

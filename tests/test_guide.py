@@ -130,7 +130,6 @@ def test_bad_phone_frames_are_counted_and_the_loop_goes_on():
     assert run(guide, clock, 0.5)[-1].selected == "apf"
 
 
-
 def test_a_hazard_hovering_at_the_stop_distance_is_not_said_frame_by_frame():
     """Brake and evade alternate as the hazard hovers at the stop distance: the zone change
     within one override is said at most once per ZONE_SAY_S, not at every frame."""
