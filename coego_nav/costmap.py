@@ -102,7 +102,6 @@ class Costmap:
         self._human = np.zeros((self.nx, self.ny), bool)
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
-        self.known = np.zeros((self.nx, self.ny), bool)  # in view within `persistence_s`
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
         self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
@@ -187,9 +186,8 @@ class Costmap:
         self._seen.last[idx[0][seen], idx[1][seen]] = self._moving_now
         self.obstacles = self._moving_now - self._seen.last[idx] <= self.cfg.persistence_s
         self._viewed.last[idx[0][view], idx[1][view]] = self._moving_now
-        self.known = self._moving_now - self._viewed.last[idx] <= self.cfg.persistence_s
-        self._human = self._now - self._marked.last[self._marked.index(ox, oy)] \
-            <= self.cfg.human_persistence_s
+        # the three memories re-centre together, so one index serves them all
+        self._human = self._now - self._marked.last[idx] <= self.cfg.human_persistence_s
         self.stamp = stamp
         self._inflate()
 
@@ -216,7 +214,6 @@ class Costmap:
         """Forget everything (a new scene, or the robot was carried)."""
         for memory in (self._seen, self._marked, self._viewed):
             memory.last[:] = -np.inf
-        self.known[:] = False
         self._human[:] = False
         self.obstacles[:] = False
         self._inflate()
@@ -246,6 +243,13 @@ class Costmap:
         """(N, 2) F_R centres of the robot's obstacle cells (what it would bump into)."""
         mask = self.obstacles
         return np.stack([self.cell_x[mask], self.cell_y[mask]], axis=1)
+
+    @property
+    def known(self) -> np.ndarray:
+        """Cells that were in the camera's view within `persistence_s` of moving time; only
+        the escape's search asks, so it is worked out then, not at every frame."""
+        idx = self._viewed.index(*self._odom_cells())
+        return self._moving_now - self._viewed.last[idx] <= self.cfg.persistence_s
 
     def human_points(self) -> np.ndarray:
         """(N, 2) F_R centres of the human-height layer's marked cells (where the robot's

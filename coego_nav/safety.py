@@ -47,6 +47,11 @@ def rollout(twist: Twist, horizon: float, steps: int) -> np.ndarray:
     return np.stack([x, y], 1)
 
 
+def mirrored(twist: Twist) -> Twist:
+    """The same sidestep and turn to the other side."""
+    return Twist(twist.vx, -twist.vy, -twist.wz)
+
+
 def clearance(obstacles_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance from each of `points` (M, 2) to the nearest obstacle cell centre (N, 2)."""
     d = points[:, None, :] - obstacles_xy[None, :, :]
@@ -76,7 +81,7 @@ def guard(grid: Costmap, twist: Twist, horizon: float = 0.8, steps: int = 6,
     need = min(grid.cfg.inscribed_radius, here - grid.cfg.resolution / 2)
     safe = _scaled(obstacles, twist, need, horizon, steps)
     if mirror and twist.vy != 0.0 and safe != twist:
-        other = _scaled(obstacles, Twist(twist.vx, -twist.vy, -twist.wz), need, horizon, steps)
+        other = _scaled(obstacles, mirrored(twist), need, horizon, steps)
         if abs(other.vy) > abs(safe.vy):
             return other
     return safe
@@ -95,8 +100,7 @@ class CommandGuard:
             return guard(grid, twist)
         side = float(np.sign(twist.vy))
         if self._flipped_side == side:  # already on the other side: stay there
-            mirrored = Twist(twist.vx, -twist.vy, -twist.wz)
-            safe = guard(grid, mirrored)
+            safe = guard(grid, mirrored(twist))
             if safe.vy != 0.0:
                 return safe
             self._flipped_side = 0.0  # that side closed too: judge both afresh
