@@ -27,7 +27,6 @@ import numpy as np
 from coego_nav.config import CostmapConfig
 
 LETHAL, INSCRIBED = 254, 253
-HUMAN_MAX = 252  # the human-height layer's highest cost in the combined map
 STILL_M, STILL_RAD = 1e-3, 1e-3  # odometry steps below these, per update, are standing still
 
 
@@ -105,6 +104,9 @@ class Costmap:
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
         self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
+        self._updates = 0  # obstacle updates so far: keys the cache of `near_obstacle`
+        self._near: tuple | None = None
+        self._known: tuple | None = None
 
     # -- geometry -----------------------------------------------------------------------------
     def to_cell(self, x, y):
@@ -189,6 +191,7 @@ class Costmap:
         # the three memories re-centre together, so one index serves them all
         self._human = self._now - self._marked.last[idx] <= self.cfg.human_persistence_s
         self.stamp = stamp
+        self._updates += 1
         self._inflate()
 
     def mark_human(self, points_base: np.ndarray, inflate: bool = True) -> None:
@@ -216,6 +219,7 @@ class Costmap:
             memory.last[:] = -np.inf
         self._human[:] = False
         self.obstacles[:] = False
+        self._updates += 1
         self._inflate()
 
     def _inflate(self) -> None:
@@ -226,10 +230,10 @@ class Costmap:
             r = cfg.human_half_width
             self.human_cost = inflate(self._human, cfg.resolution, r, r + 0.25,
                                       cfg.cost_scaling_factor)
-            # Soft: at most 252, never lethal for the robot, which fits under a lamp and may
-            # already stand beneath a branch when the phone, 0.9 m behind, first sees it. The
-            # search pays up to five times the length to cross it, so it goes round.
-            self.cost = np.maximum(self.cost, np.minimum(self.human_cost, HUMAN_MAX))
+            # Its own layer, kept out of `cost`: the robot fits under a lamp, and a mark in
+            # the combined map closed the one passage beside a branch to the escape's search
+            # (which turned the pair round); the layer pushes the field (`human_points`),
+            # and the phone's own brake guards the user
         else:
             self.human_cost = np.zeros_like(self.cost)
 
@@ -246,10 +250,35 @@ class Costmap:
 
     @property
     def known(self) -> np.ndarray:
-        """Cells that were in the camera's view within `persistence_s` of moving time; only
-        the escape's search asks, so it is worked out then, not at every frame."""
-        idx = self._viewed.index(*self._odom_cells())
-        return self._moving_now - self._viewed.last[idx] <= self.cfg.persistence_s
+        """Cells that were in the camera's view within `persistence_s` of moving time; worked
+        out when asked (the escape's search, the phone's points), once per update."""
+        if self._known is None or self._known[0] != self._updates:
+            idx = self._viewed.index(*self._odom_cells())
+            self._known = (self._updates,
+                           self._moving_now - self._viewed.last[idx] <= self.cfg.persistence_s)
+        return self._known[1]
+
+    def known_at(self, x, y) -> np.ndarray:
+        """`known` at F_R points (x, y); off the grid: False."""
+        i, j = self.to_cell(x, y)
+        ok = self.inside(i, j)
+        out = np.zeros(np.shape(i), bool)
+        out[ok] = self.known[i[ok], j[ok]]
+        return out
+
+    def near_obstacle(self, x, y, within: float) -> np.ndarray:
+        """Which of the F_R points (x, y) lie within `within` m of one of the robot's obstacle
+        cells (off the grid: False). The dilated grid is kept until the next update."""
+        key = (self._updates, round(within / self.cfg.resolution))
+        if self._near is None or self._near[0] != key:
+            r = key[1]
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            self._near = (key, cv2.dilate(self.obstacles.view(np.uint8), disk).astype(bool))
+        i, j = self.to_cell(x, y)
+        ok = self.inside(i, j)
+        out = np.zeros(np.shape(i), bool)
+        out[ok] = self._near[1][i[ok], j[ok]]
+        return out
 
     def human_points(self) -> np.ndarray:
         """(N, 2) F_R centres of the human-height layer's marked cells (where the robot's

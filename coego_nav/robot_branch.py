@@ -33,6 +33,8 @@ from coego_nav.geometry import CameraMount, Intrinsics
 from coego_nav.messages import HumanHazard, Twist, VelocityCommand
 
 MIN_DEPTH = 0.10  # m; nearer readings of a D435 are noise (its minimum range is ~0.17 m)
+SEEN_WITHIN = 0.5  # m: a phone point this near the robot's obstacle cells is theirs (a cabinet's
+# top lies up to its depth behind the face the robot sees)
 
 
 @dataclass(frozen=True)
@@ -158,7 +160,17 @@ class RobotBranch:
         keeping the robot off the shifted point keeps the *user* off the real one. With
         `inflate=False` (60 Hz phone frames) the costs follow at the next robot frame."""
         pts = np.asarray(points_user, dtype=np.float64).reshape(-1, 2)
-        self.costmap.mark_human(pts + np.array([self.cfg.user.offset_x, 0.0]), inflate)
+        user = self.cfg.user
+        # Only what the robot cannot see itself: near one of its obstacles the phone sees the
+        # same thing from above (a cabinet's top behind the face the robot sees, a wall beside
+        # the user), and marking it again, a user's width wider, only narrows the gaps; where
+        # the robot has not looked yet, it cannot tell, so the point waits for a later frame.
+        real = pts + np.array([user.offset_x, user.offset_y])
+        grid = self.costmap
+        keep = grid.known_at(real[:, 0], real[:, 1]) & \
+            ~grid.near_obstacle(real[:, 0], real[:, 1], SEEN_WITHIN)
+        pts = pts[keep]
+        self.costmap.mark_human(pts + np.array([user.offset_x, 0.0]), inflate)
 
     def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
         """The phone's reported hazards as points of the human-height layer."""

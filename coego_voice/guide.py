@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
-from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange, VelocityCommand
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
 from coego_nav.safety import CommandGuard
@@ -30,8 +30,10 @@ from coego_voice.loop import VoiceLoop
 from coego_voice.messages import ArbiterEvent, ArbiterEventKind
 
 
-ALIGN_WINDOW_S = 1.0
-ALIGN_MAX_TURN = math.radians(15)
+ALIGN_WINDOW_S = 1.5  # the phone's points reach the costmap after this long walking straight
+ALIGN_MAX_TURN = math.radians(15)  # ... turning at most this much in all
+ALIGN_MIN_WALK = 0.3  # m the robot walked forward in that window: the user walks behind it
+ALIGN_MIN_USER_SPEED = 0.2  # m/s: a user standing or shuffling faces anywhere
 ZONE_SAY_S = 2.0  # at most one spoken brake <-> evade change within an override per this
 
 
@@ -72,7 +74,7 @@ class Guide:
         self._zone_said_at = -math.inf
         self.guard = CommandGuard()
         self.guarded = 0  # ticks whose command the collision guard cut down
-        self._turns: deque[tuple[float, float]] = deque(maxlen=90)  # (time, dyaw) per frame
+        self._motion: deque[tuple[float, float, float]] = deque(maxlen=90)  # (t, dx, dyaw)
 
     @classmethod
     def for_tests(cls, **kwargs) -> Guide:
@@ -86,7 +88,8 @@ class Guide:
     def robot_frame(self, frame: DepthFrame, goal_xy, motion=(0.0, 0.0, 0.0)) -> RobotStep:
         """A robot depth frame: narration first (the fast, cheap path), then v_APF."""
         self.voice.step(frame)
-        self._turns.append((self.clock(), float(motion[2]) if len(motion) > 2 else 0.0))
+        dx, dyaw = (float(motion[0]), float(motion[2])) if len(motion) > 2 else (0.0, 0.0)
+        self._motion.append((self.clock(), dx, dyaw))
         if self.arbiter.selected != "apf":
             # another source drives (a brake, a sidestep): no progress is not a local minimum
             self.robot.planner.hold_progress()
@@ -106,14 +109,12 @@ class Guide:
                 cap = self.phone.cfg.reactive.coverage_speed_cap if event.lost else 1.0
                 self.arbiter.set_speed_cap(cap)
                 self.voice.on_arbiter(event)
-        if self.plan_around_human_hazards and self._headings_aligned():
+        if self.plan_around_human_hazards and self._headings_aligned(walking_speed):
             self.robot.add_human_points(result.overhead_xy, inflate=False)
-        command = result.command
-        if self.plan_around_human_hazards and result.zone == "evade":
-            # the planner now steers around what the phone sees; the phone only brakes
-            command = VelocityCommand(command.stamp, command.source, command.twist, False,
-                                      "evade left to the planner", command.hazard)
-        self.arbiter.submit(command, self.clock())
+        # the phone keeps its evade and brake in both conditions: leaving the evade to the
+        # planner (which knows only what the phone reported while the pair walked straight)
+        # walked the pair into cabinets (seeds 100-107: no trial completed, against 3)
+        self.arbiter.submit(result.command, self.clock())
         now = self.clock()
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
                 and result.zone != "inactive" and result.hazard is not None
@@ -128,12 +129,19 @@ class Guide:
         self._phone_zone = result.zone
         return result
 
-    def _headings_aligned(self) -> bool:
-        """The phone's points reach F_R assuming the user faces the robot's way, which holds
-        while the robot walks straight, not while it turns (the user follows with a lag)."""
+    def _headings_aligned(self, walking_speed) -> bool:
+        """The phone's points reach F_R assuming the user faces the robot's way. That holds
+        once the robot has walked straight for a while with the user walking behind it; not
+        while it turns, nor for a while after (the user follows with a lag), nor while the
+        pair stands (a standing user's chest faces anywhere)."""
+        if not (isinstance(walking_speed, (int, float))
+                and walking_speed >= ALIGN_MIN_USER_SPEED):  # NaN compares False
+            return False
         now = self.clock()
-        turned = sum(abs(d) for t, d in self._turns if now - t <= ALIGN_WINDOW_S)
-        return turned <= ALIGN_MAX_TURN
+        window = [(dx, dyaw) for t, dx, dyaw in self._motion if now - t <= ALIGN_WINDOW_S]
+        walked = sum(dx for dx, _ in window)
+        turned = sum(abs(dyaw) for _, dyaw in window)
+        return walked >= ALIGN_MIN_WALK and turned <= ALIGN_MAX_TURN
 
     def tick(self, now: float | None = None) -> ArbiterOutput:
         """One arbiter cycle; its source changes go to the narrator. The output passes the

@@ -11,7 +11,7 @@ from coego_nav.apf import ApfPlanner, attraction, repulsion
 from coego_nav.config import (
     AdmittanceConfig, ApfConfig, ConfigError, CostmapConfig, MotionLimits, NavConfig,
 )
-from coego_nav.costmap import HUMAN_MAX, INSCRIBED, LETHAL, Costmap
+from coego_nav.costmap import INSCRIBED, LETHAL, Costmap
 from coego_nav.depth import DepthFrame
 from coego_nav.geometry import CameraMount
 from coego_nav.raycast import K_D435, render, to_z16
@@ -187,25 +187,54 @@ def test_nav_sections_of_the_voice_config_file(tmp_path):
         load_config(path)
 
 
+def _marked_near(grid, x, y, within=0.05) -> bool:
+    pts = grid.human_points()
+    return bool(len(pts)) and float(np.hypot(pts[:, 0] - x, pts[:, 1] - y).min()) <= within
+
+
 def test_phone_hazards_become_a_human_height_layer_in_the_robot_frame():
     from coego_nav.messages import HumanHazard
 
     cfg = NavConfig()
     branch = RobotBranch(cfg, CameraMount(height=0.4))
+    grid = branch.costmap
+    grid.update(np.zeros((0, 3)))  # the robot has looked there: floor, nothing at its height
     lamp = HumanHazard(0.0, 1.23, 0.0, 1.5, "head", math.inf, (1.23, 0.0, 1.5), 200)
     branch.add_human_hazards([lamp])
     # 1.2 m ahead of the user, on the robot's track moved across by the user's side offset
     x, y = cfg.user.offset_x + 1.23, 0.0
-    grid = branch.costmap
+    assert _marked_near(grid, x, y)
     assert grid.human_cost[grid.to_cell(x, y)] == LETHAL  # its own layer, Nav2-inflated
     assert grid.human_cost[grid.to_cell(x, y + cfg.costmap.human_half_width - 0.06)] == INSCRIBED
-    assert grid.cost_at(x, y) == HUMAN_MAX  # soft in the combined map: never a trap
+    assert grid.cost_at(x, y) == 0  # the combined map stays the robot's own: never a trap
     assert grid.obstacles.sum() == 0
     branch.add_human_hazards([])  # no new report: it stays (the robot cannot see it) ...
     grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s / 2)
-    assert grid.cost_at(x, y) == HUMAN_MAX
+    assert _marked_near(grid, x, y)
     grid.update(np.zeros((0, 3)), dt=cfg.costmap.human_persistence_s)  # ... then fades
-    assert grid.cost_at(x, y) == 0
+    assert not _marked_near(grid, x, y, within=1.0)
+
+
+def test_the_human_layer_keeps_only_what_the_robot_cannot_see_itself():
+    cfg = NavConfig()
+    branch = RobotBranch(cfg, CameraMount(height=0.4))
+    grid = branch.costmap
+    ux, uy = cfg.user.offset_x, cfg.user.offset_y
+    # a cabinet the robot sees (its face 1.5 m ahead, to the right), and nothing else
+    face = np.array([[1.5, y, 0.3] for y in np.arange(-0.9, -0.3, 0.05)])
+    grid.update(face)
+    top = np.array([[1.5 + 0.3 - ux, -0.6 - uy]])  # its top, 0.3 m behind the face
+    lamp = np.array([[1.5 - ux, 0.5 - uy]])  # a lamp over the free floor on the left
+    branch.add_human_points(np.vstack([top, lamp]))
+    assert _marked_near(grid, 1.5, 0.5 - uy)  # the lamp: marked where the robot leads
+    assert not _marked_near(grid, 1.8, -0.6 - uy, within=0.2)  # the cabinet: already known
+    # where the robot has not looked (the view replaced by a wedge that misses it), the
+    # phone's point waits: the robot cannot tell whether it is one of its own obstacles
+    fresh = RobotBranch(cfg, CameraMount(height=0.4))
+    fresh.costmap.set_view(math.radians(40), yaw=math.radians(90))  # looking left only
+    fresh.costmap.update(np.zeros((0, 3)))
+    fresh.add_human_points(lamp)
+    assert len(fresh.costmap.human_points()) == 0
 
 
 def test_known_cells_are_those_in_view_and_fade_only_while_moving():

@@ -65,6 +65,10 @@ class SimRobot:
         return (self.x, self.y, self.yaw)
 
 
+TURN_RATE = 3.0  # rad/s, about 170 deg/s: a walking person's quickest turn of the torso
+TURN_FULL_SPEED = 0.6  # m/s: from this walking speed on, the torso turns at TURN_RATE
+
+
 @dataclass
 class SimUser:
     """A person holding the harness: follows the point `leash` (x back, y side, in the robot's
@@ -112,7 +116,10 @@ class SimUser:
         if gap > 0.05:
             target_heading = math.atan2(gy, gx)
             err = (target_heading - self.heading + math.pi) % (2 * math.pi) - math.pi
-            self.heading += max(-3.0 * dt, min(3.0 * dt, err))  # ~170 deg/s at most
+            # a person shuffling a few centimetres keeps their chest where it was; one who
+            # walks turns to face the way: the turn rate grows with the walking speed
+            rate = TURN_RATE * min(1.0, self.speed / TURN_FULL_SPEED)
+            self.heading += max(-rate * dt, min(rate * dt, err))
             move = self.speed * dt
             self.x += math.cos(target_heading) * move
             self.y += math.sin(target_heading) * move
