@@ -142,3 +142,28 @@ def test_a_hazard_hovering_at_the_stop_distance_is_not_said_frame_by_frame():
         assert outs[-1].selected == "phone"
     said = [t for t in spoken(guide) if "obstacle" in t]
     assert 1 <= len(said) <= 3, said
+
+
+def test_phone_points_reach_the_costmap_only_once_the_pair_walks_straight():
+    """The phone has no yaw relative to the robot: its points are placed assuming the user
+    faces the robot's way, which holds after the pair has walked straight a while, not
+    while it stands (a standing user faces anywhere) or turns."""
+    lamp = ((2.0, -0.3, 1.45), (2.3, 0.3, 1.7))  # head height, out of brake reach
+    phone_z = phone_depth([lamp])
+
+    def marks(motion, user_speed, seconds=2.0):
+        clock = Clock()
+        guide = Guide.for_tests(clock=clock, plan_around_human_hazards=True)
+        robot_z = robot_depth(guide)
+        while clock.t < seconds:
+            guide.robot_frame(DepthFrame.from_array(robot_z, K_D435, clock.t), (3.0, 0.0),
+                              motion)
+            guide.phone_frame(DepthFrame.from_array(phone_z, K_PHONE, clock.t), UPRIGHT,
+                              user_speed)
+            clock.t = round(clock.t + 1 / 30, 6)
+        return len(guide.robot.costmap.human_points())
+
+    assert marks((0.02, 0.0, 0.0), 0.6) > 0  # 0.6 m/s straight on, the user walking
+    assert marks((0.0, 0.0, 0.0), 0.6) == 0  # the robot stands
+    assert marks((0.02, 0.0, 0.0), 0.0) == 0  # the user stands
+    assert marks((0.02, 0.0, math.radians(2.0)), 0.6) == 0  # turning 60 deg/s

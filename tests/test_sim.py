@@ -133,6 +133,21 @@ def test_user_follows_the_harness_and_bends_now_and_then():
                          for a, b, p in bends)
 
 
+def test_a_shuffling_user_keeps_their_chest_a_walking_one_turns():
+    """The chest camera faces where the torso does: a person edging sideways a few cm/s does
+    not swivel it toward each step (that showed the phone the walls), one who walks does."""
+    def heading_after(vy):
+        robot, user = SimRobot(0, 0, 0), SimUser(-0.9, -0.3, 0, 1.8)
+        for k in range(400):  # 4 s of a pure sidestep to the left
+            robot.step(type("T", (), {"vx": 0.0, "vy": vy, "wz": 0.0})(), 0.01)
+            user.step(k * 0.01, robot, 0.01)
+        return abs(math.degrees(user.heading)), user.y - (-0.3)
+    shuffled, moved = heading_after(0.05)
+    assert moved > 0.1 and shuffled < 45  # followed the step, chest mostly ahead
+    walked, moved = heading_after(0.8)
+    assert moved > 2.0 and walked > 60  # walking sideways: turned toward the way
+
+
 def test_contacts_are_counted_once_per_episode_with_their_height():
     lamp = Cylinder("lamp", 2.0, 0.0, 0.2, 1.5, 1.8, name="lamp 1")
     contacts = Contacts(Scene([lamp]))
