@@ -41,8 +41,7 @@ MIN_ESCAPE_S = 1.0  # an escape lasts at least this long, so it does not flicker
 REPLAN_S = 0.2  # the escape's search reruns at 5 Hz; the subgoal holds still in between
 SIGHT_KNOWN = 2.0  # m of the line to the goal that must be on the map to call it in sight
 UNSEEN_WEIGHT = 6.0  # extra search weight of a cell never in view (inflation adds at most 4)
-SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell, or a
-# human-height hazard's core
+SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell
 
 @dataclass(frozen=True)
 class ApfPlan:
@@ -175,7 +174,7 @@ class ApfPlanner:
         since, _ = self._escape
         start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
         goal_ij = self._goal_cell(grid, goal)
-        # in sight: clear of the robot's obstacles *and* of the human-height layer
+        # in sight: clear of the robot's obstacles (the human-height layer only pushes)
         in_sight = segment_clear(grid.cost, start, goal_ij, SIGHT_BELOW) and \
             self._known_toward(grid, goal, dist) >= min(dist, SIGHT_KNOWN)
         if (in_sight and now - since >= MIN_ESCAPE_S) or now - since > cfg.escape_timeout_s:
