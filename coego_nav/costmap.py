@@ -104,7 +104,7 @@ class Costmap:
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
         self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
-        self._updates = 0  # obstacle updates so far: keys the cache of `near_obstacle`
+        self._updates = 0  # obstacle updates so far: keys the caches of `known`, `near_obstacle`
         self._near: tuple | None = None
         self._known: tuple | None = None
 
