@@ -187,10 +187,11 @@ def test_coego_has_fewer_user_collisions_than_robot_only(study):
     assert total("coego") < total("robot_only")
 
 
-@pytest.mark.xfail(reason="known product failure, reported in the issue note: with the phone "
-                          "in the loop the pair still stalls at the phone's brake-and-sidestep "
-                          "near hazards; the fused trials are not reliably shorter than coego's "
-                          "and not fewer in user collisions", strict=False)
+@pytest.mark.xfail(reason="known product failure, reported in the issue note: over 50 trials "
+                          "coego_fused has fewer user collisions than coego (1.04 vs 1.14) but "
+                          "is not shorter (83.6 vs 80.0 s): both still stall at the phone's "
+                          "brake-and-sidestep where a hazard leaves less than the pair's width",
+                   strict=False)
 def test_coego_fused_no_more_collisions_and_faster_than_coego(study):
     def total(cond, key):
         return sum(getattr(r, key) for r in study[cond])
