@@ -102,7 +102,6 @@ class Costmap:
         self._visible: np.ndarray | None = None
         self.obstacles = np.zeros((self.nx, self.ny), bool)
         self.cost = np.zeros((self.nx, self.ny), np.uint8)
-        self.human_cost = np.zeros((self.nx, self.ny), np.uint8)
         self.stamp: float | None = None
         self._updates = 0  # obstacle updates so far: keys the caches of `known`, `near_obstacle`
         self._near: tuple | None = None
@@ -194,11 +193,10 @@ class Costmap:
         self._updates += 1
         self._inflate()
 
-    def mark_human(self, points_base: np.ndarray, inflate: bool = True) -> None:
+    def mark_human(self, points_base: np.ndarray) -> None:
         """Mark hazards reported by the phone (N x 2 or N x 3 in F_R) in the human-height
-        layer, inflated by the user's half-width so the robot leads the *person* around. The
-        robot's camera cannot clear them, so they fade after `human_persistence_s`. With
-        `inflate=False` the costs wait for the next `update` (marks may come at 60 Hz)."""
+        layer. The robot's camera cannot clear them, so they fade after
+        `human_persistence_s`."""
         pts = np.asarray(points_base, dtype=np.float64)
         if pts.size:
             pts = pts.reshape(len(pts), -1)
@@ -210,8 +208,6 @@ class Costmap:
         ox, oy = self._odom_cells()
         self._human = self._now - self._marked.last[self._marked.index(ox, oy)] \
             <= self.cfg.human_persistence_s
-        if inflate:
-            self._inflate()
 
     def clear(self) -> None:
         """Forget everything (a new scene, or the robot was carried)."""
@@ -226,16 +222,6 @@ class Costmap:
         cfg = self.cfg
         self.cost = inflate(self.obstacles, cfg.resolution, cfg.inscribed_radius,
                             cfg.inflation_radius, cfg.cost_scaling_factor)
-        if self._human.any():
-            r = cfg.human_half_width
-            self.human_cost = inflate(self._human, cfg.resolution, r, r + 0.25,
-                                      cfg.cost_scaling_factor)
-            # Its own layer, kept out of `cost`: the robot fits under a lamp, and a mark in
-            # the combined map closed the one passage beside a branch to the escape's search
-            # (which turned the pair round); the layer pushes the field (`human_points`),
-            # and the phone's own brake guards the user
-        else:
-            self.human_cost = np.zeros_like(self.cost)
 
     # -- queries ------------------------------------------------------------------------------
     def cost_at(self, x: float, y: float) -> int:
@@ -260,11 +246,7 @@ class Costmap:
 
     def known_at(self, x, y) -> np.ndarray:
         """`known` at F_R points (x, y); off the grid: False."""
-        i, j = self.to_cell(x, y)
-        ok = self.inside(i, j)
-        out = np.zeros(np.shape(i), bool)
-        out[ok] = self.known[i[ok], j[ok]]
-        return out
+        return self._at(self.known, x, y)
 
     def near_obstacle(self, x, y, within: float) -> np.ndarray:
         """Which of the F_R points (x, y) lie within `within` m of one of the robot's obstacle
@@ -274,11 +256,25 @@ class Costmap:
             r = key[1]
             disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
             self._near = (key, cv2.dilate(self.obstacles.view(np.uint8), disk).astype(bool))
+        return self._at(self._near[1], x, y)
+
+    def _at(self, mask: np.ndarray, x, y) -> np.ndarray:
+        """`mask` (nx, ny) read at F_R points (x, y); off the grid: False."""
         i, j = self.to_cell(x, y)
         ok = self.inside(i, j)
         out = np.zeros(np.shape(i), bool)
-        out[ok] = self._near[1][i[ok], j[ok]]
+        out[ok] = mask[i[ok], j[ok]]
         return out
+
+    @property
+    def human_cost(self) -> np.ndarray:
+        """The human-height layer Nav2-inflated by the user's half-width, for a look at it
+        (plots, tests). It is kept out of `cost`: the robot fits under a lamp, and marks in
+        the combined map closed the one passage beside a branch to the escape's search, which
+        turned the pair round. The layer pushes the field (`human_points`) instead, and the
+        phone's own brake guards the user; nothing on the control path reads this."""
+        r = self.cfg.human_half_width
+        return inflate(self._human, self.cfg.resolution, r, r + 0.25, self.cfg.cost_scaling_factor)
 
     def human_points(self) -> np.ndarray:
         """(N, 2) F_R centres of the human-height layer's marked cells (where the robot's

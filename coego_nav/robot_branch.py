@@ -150,15 +150,14 @@ class RobotBranch:
         twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
         return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
-    def add_human_points(self, points_user: np.ndarray, inflate: bool = True) -> None:
+    def add_human_points(self, points_user: np.ndarray) -> None:
         """Points the phone sees at human height (user frame x, y), into the costmap's
         human-height layer.
 
         They are placed in F_R with the user's estimated place behind the robot
         (`user.offset_x`; headings assumed aligned by the harness) and moved across by the
         user's side offset: the user walks the robot's track shifted by that offset, so
-        keeping the robot off the shifted point keeps the *user* off the real one. With
-        `inflate=False` (60 Hz phone frames) the costs follow at the next robot frame."""
+        keeping the robot off the shifted point keeps the *user* off the real one."""
         pts = np.asarray(points_user, dtype=np.float64).reshape(-1, 2)
         user = self.cfg.user
         # Only what the robot cannot see itself: near one of its obstacles the phone sees the
@@ -170,7 +169,7 @@ class RobotBranch:
         keep = grid.known_at(real[:, 0], real[:, 1]) & \
             ~grid.near_obstacle(real[:, 0], real[:, 1], SEEN_WITHIN)
         pts = pts[keep]
-        self.costmap.mark_human(pts + np.array([user.offset_x, 0.0]), inflate)
+        grid.mark_human(pts + np.array([user.offset_x, 0.0]))
 
     def add_human_hazards(self, hazards: list[HumanHazard]) -> None:
         """The phone's reported hazards as points of the human-height layer."""

@@ -110,7 +110,7 @@ class Guide:
                 self.arbiter.set_speed_cap(cap)
                 self.voice.on_arbiter(event)
         if self.plan_around_human_hazards and self._headings_aligned(walking_speed):
-            self.robot.add_human_points(result.overhead_xy, inflate=False)
+            self.robot.add_human_points(result.overhead_xy)
         # the phone keeps its evade and brake in both conditions: leaving the evade to the
         # planner (which knows only what the phone reported while the pair walked straight)
         # walked the pair into cabinets (seeds 100-107: no trial completed, against 3)
