@@ -33,6 +33,55 @@ def test_renderer_matches_the_exact_ray_caster_on_boxes():
     assert set(np.unique(labels)) >= {0, 1, 3}  # nothing, floor and the boxes
 
 
+def test_walls_beside_and_past_the_camera_match_the_exact_ray_caster():
+    """A wall running behind the camera is cut to the part of the image it fills, and only a
+    solid from floor to ceiling skips its height test: neither may change a pixel."""
+    ceiling = 3.0
+    boxes = [((-3.0, 1.0, 0.0), (6.0, 1.1, ceiling)),  # a wall on the left, from behind the lens
+             ((-2.0, -0.9, 0.0), (4.0, -0.8, 1.5)),  # a partition on the right, below the view
+             ((2.5, -0.3, 0.0), (2.9, 0.3, 0.7))]  # a box ahead
+    solids = [Box("wall" if i == 0 else "box", tuple((np.add(a, b) / 2).tolist()),
+                  tuple(np.subtract(b, a).tolist())) for i, (a, b) in enumerate(boxes)]
+    cam = CameraMount(height=1.2, pitch=-0.3)  # looking up a little: over the partition
+    renderer = Renderer(Scene(solids, ceiling=ceiling))
+    depth, labels = renderer.render(K_D435_SIM, camera_pose(0, 0, 0, cam))
+    above = ((-10.0, -10.0, ceiling), (10.0, 10.0, ceiling + 1.0))  # the ceiling, as a slab
+    ref = render(K_D435_SIM, cam, boxes + [above])
+    assert ((ref > 0) == (depth > 0)).all()
+    assert np.abs(depth - ref).max() < 1e-4
+    wall = labels == renderer._solids[0].label
+    assert wall[:, :100].mean() > 0.5 and not wall[:, 212:].any()  # the left of the image only
+    window = renderer._windows(K_D435_SIM, np.array([0.0, 0.0, 1.2]),
+                               camera_pose(0, 0, 0, cam)[:3, :3].T, 8.0)[0]
+    assert window[1].stop < K_D435_SIM.width  # not every ray is tested against it
+
+
+def test_a_renderers_caches_do_not_change_what_it_renders():
+    scene = hallway(3)
+    shared = Renderer(scene)
+    views = [(1.0, 0.0, 0.0, CameraMount(0.4)), (2.5, 0.3, 0.8, CameraMount(0.4)),
+             (2.5, 0.3, 0.8, CameraMount(1.25, pitch=0.6)), (1.0, 0.0, 0.0, CameraMount(1.25)),
+             (1.0, 0.0, 0.0, CameraMount(0.4, pitch=0.2)), (1.0, 0.0, 0.0, CameraMount(0.4))]
+    for x, y, yaw, mount in views:
+        for k in (K_D435_SIM, phone_camera_spec(1.3).intrinsics):
+            pose = camera_pose(x, y, yaw, mount)
+            depth, labels = shared.render(k, pose)
+            fresh_depth, fresh_labels = Renderer(scene).render(k, pose)
+            assert np.array_equal(depth, fresh_depth) and np.array_equal(labels, fresh_labels)
+            alone, none = shared.render(k, pose, with_labels=False)
+            assert none is None and np.array_equal(alone, depth)
+
+
+def test_edge_dropout_follows_the_edges_not_the_row_ends():
+    model = SensorModel(noise_k=0.0, dropout=0.0, edge_dropout=0.06, seed=1)
+    columns = np.full((6, 8), 1.0, np.float32)
+    columns[:, 4:] = 3.0  # a step between columns 3 and 4, and a row end at 3 m -> 1 m
+    assert (model.apply(columns) == 0).nonzero()[1].tolist() == [4] * 6
+    rows = np.full((6, 8), 1.0, np.float32)
+    rows[3:] = 3.0
+    assert (model.apply(rows) == 0).nonzero()[0].tolist() == [3] * 8
+
+
 def test_cylinder_depth_and_a_turned_box():
     pole = Cylinder("pole", 2.0, 0.0, 0.1, 0.0, 2.0)
     cam = CameraMount(height=1.0)

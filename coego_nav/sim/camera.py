@@ -93,11 +93,12 @@ class MockCamera(DepthSource):
                                 mount.x, mount.y)
         t_world_opt = camera_pose(x, y, yaw, mount)
         depth, labels = self.renderer.render(spec.intrinsics, t_world_opt,
-                                             spec.sensor.max_range + 1.0)
+                                             spec.sensor.max_range + 1.0, spec.with_color)
         measured = spec.sensor.apply(depth)
         stamp = self.clock()
         if spec.z16:
-            data = np.clip(np.rint(measured * 1000.0), 0, 65535).astype(np.uint16)
+            mm = np.multiply(measured, np.float32(1000.0), out=measured)  # in place: its own
+            data = np.clip(np.rint(mm, out=mm), 0, 65535, out=mm).astype(np.uint16)  # copy
         else:
             data = measured
         frame = DepthFrame.from_array(data, spec.intrinsics, stamp, frame_id=f"{self.name}_depth")
