@@ -41,6 +41,7 @@ class Topics:
         self.all = f"{p}/**"
         self.estop = f"{p}/estop"
         self.coverage = f"{p}/coverage"
+        self.formation = f"{p}/formation"
         self.hazard = f"{p}/hazard"
         self.change = f"{p}/arbiter/change"
         self.output = f"{p}/arbiter/output"

@@ -289,6 +289,21 @@ class ReactiveConfig:
 
 
 @dataclass
+class FormationConfig:
+    """When the pair goes single file (see `coego_nav.formation`)."""
+
+    enabled: bool = True
+    hold_s: float = 3.0  # the phone has held the pair this long ...
+    min_progress_m: float = 0.2  # ... while the robot walked less than this forward
+    release_m: float = 1.5  # side by side again after this far forward with the phone quiet
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.enabled, bool), "formation.enabled",
+                f"must be true or false, got {self.enabled!r}")
+        positive("formation", self, "hold_s", "min_progress_m", "release_m")
+
+
+@dataclass
 class InputConfig:
     """One arbiter input: higher `priority` wins; silent for `timeout_s` -> masked."""
 
@@ -349,6 +364,7 @@ class NavConfig:
     user: UserConfig = field(default_factory=UserConfig)
     reactive: ReactiveConfig = field(default_factory=ReactiveConfig)
     arbiter: ArbiterConfig = field(default_factory=ArbiterConfig)
+    formation: FormationConfig = field(default_factory=FormationConfig)
     goal_x: float = 3.0  # the demo's goal, straight ahead in F_R
     goal_y: float = 0.0
 

@@ -132,6 +132,16 @@ class SourceChange:
 
 
 @dataclass(frozen=True)
+class FormationEvent:
+    """The pair goes single file (`single_file=True`: the user steps in behind the robot) or
+    back to side by side."""
+
+    stamp: float
+    single_file: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class CoverageEvent:
     """The phone can (`lost=False`) or cannot (`lost=True`) see head height within the
     warning distance: the user bent down and the chest camera looks at the floor."""

@@ -55,6 +55,7 @@ BRAKE, EVADE, INACTIVE = "brake", "evade", "inactive"
 NEAR_FACE_DEPTH = 0.15  # m behind the nearest point that still counts as the hazard's face
 OVERHEAD_STRIDE = 3  # every third such point is plenty at 5 cm cells
 MEMORY_S = 3.0  # longest a hazard that rose out of view is carried without being seen again
+HAZARD_SIDE_DEG = 5.0  # a hazard this far off the corridor's centre line is on that side
 
 
 class GravityError(ValueError):
@@ -286,14 +287,22 @@ class PhoneBranch:
         return PhoneResult(cmd, EVADE, hazard, pitch, self.coverage_lost, remembered, events)
 
     def _freer_side(self, body, x, y, hazard: HumanHazard) -> int:
-        """+1 (left) or -1 (right): the strip beside the corridor whose nearest body-height
-        obstacle is farther; ties turn away from the hazard."""
+        """+1 (left) or -1 (right): the side whose nearest body-height obstacle is farther,
+        the hazard itself counted on its own side; ties turn away from the hazard.
+
+        The strips beside the corridor are near the edge of the camera's view, and a thin
+        thing (a branch reaching in from the right) is in and out of them frame by frame; on
+        its own, an empty strip would read as free and step the pair toward the hazard."""
         cfg, half = self.cfg.reactive, self.cfg.user.half_width
         near = body & (x > 0) & (x <= cfg.warning_distance)
         left = near & (y > half) & (y <= cfg.side_window)
         right = near & (y < -half) & (y >= -cfg.side_window)
         d_left = float(x[left].min()) if left.any() else math.inf
         d_right = float(x[right].min()) if right.any() else math.inf
+        if hazard.bearing_deg > HAZARD_SIDE_DEG:
+            d_left = min(d_left, hazard.distance)
+        elif hazard.bearing_deg < -HAZARD_SIDE_DEG:
+            d_right = min(d_right, hazard.distance)
         if abs(d_left - d_right) > 0.1:
             return 1 if d_left > d_right else -1
         return -1 if hazard.bearing_deg >= 0 else 1

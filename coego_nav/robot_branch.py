@@ -150,21 +150,23 @@ class RobotBranch:
         twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
         return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
-    def add_human_points(self, points_user: np.ndarray) -> None:
+    def add_human_points(self, points_user: np.ndarray, side: float | None = None) -> None:
         """Points the phone sees at human height (user frame x, y), into the costmap's
         human-height layer.
 
         They are placed in F_R with the user's estimated place behind the robot
         (`user.offset_x`; headings assumed aligned by the harness) and moved across by the
-        user's side offset: the user walks the robot's track shifted by that offset, so
-        keeping the robot off the shifted point keeps the *user* off the real one."""
+        user's side offset (`side`, default `user.offset_y`; 0 in single file): the user walks
+        the robot's track shifted by that offset, so keeping the robot off the shifted point
+        keeps the *user* off the real one."""
         pts = np.asarray(points_user, dtype=np.float64).reshape(-1, 2)
         user = self.cfg.user
+        side = user.offset_y if side is None else float(side)
         # Only what the robot cannot see itself: near one of its obstacles the phone sees the
         # same thing from above (a cabinet's top behind the face the robot sees, a wall beside
         # the user), and marking it again, a user's width wider, only narrows the gaps; where
         # the robot has not looked yet, it cannot tell, so the point waits for a later frame.
-        real = pts + np.array([user.offset_x, user.offset_y])
+        real = pts + np.array([user.offset_x, side])
         grid = self.costmap
         keep = grid.known_at(real[:, 0], real[:, 1]) & \
             ~grid.near_obstacle(real[:, 0], real[:, 1], SEEN_WITHIN)

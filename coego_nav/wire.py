@@ -89,6 +89,13 @@ class Coverage(_Header, tag="coverage"):
     pitch_deg: float
 
 
+class Formation(_Header, tag="formation"):
+    """The dog node asks the user to go single file (step in behind) or side by side again."""
+
+    single_file: bool
+    reason: str = ""
+
+
 class HazardReport(_Header, tag="hazard"):
     """A hazard for the narrator and the logs (phone: human frame; robot: F_R)."""
 
@@ -164,8 +171,8 @@ class Health(_Header, tag="health"):
     notes: list[str] = []
 
 
-Message = Union[Command, Estop, Coverage, HazardReport, ArbiterChange, RobotOutput, Narration,
-                Depth, Color, Health]
+Message = Union[Command, Estop, Coverage, Formation, HazardReport, ArbiterChange, RobotOutput,
+                Narration, Depth, Color, Health]
 KINDS = {cls.__struct_config__.tag: cls for cls in Message.__args__}
 
 
@@ -241,6 +248,8 @@ def check(msg: Message) -> None:
         raise Rejected("non_finite", "coverage pitch")
     elif isinstance(msg, Narration) and len(msg.text) > MAX_TEXT:
         raise Rejected("out_of_range", f"narration of {len(msg.text)} characters")
+    elif isinstance(msg, Formation) and len(msg.reason) > MAX_TEXT:
+        raise Rejected("out_of_range", f"formation reason of {len(msg.reason)} characters")
     elif isinstance(msg, Depth):
         _check_depth(msg)
 

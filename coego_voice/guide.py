@@ -3,6 +3,8 @@
 - robot depth -> the voice loop's sentinel (narration) and the robot branch (v_APF);
 - phone depth + gravity -> the phone branch (v_human), its coverage state (a speed cap and one
   spoken warning) and, optionally, its hazards into the robot's human-height costmap layer;
+- the formation: where the phone holds the pair without progress, the user is asked to step
+  in behind the robot (single file), and beside it again once through;
 - `tick` runs the arbiter; each change of its source becomes an `ArbiterEvent` for the
   narrator, which announces overrides with their reason, a stale stop once, never says
   "clear" while an override or stop holds, and merges the two branches' warnings of one hazard.
@@ -22,6 +24,7 @@ from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
+from coego_nav.formation import Formation
 from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
@@ -75,6 +78,7 @@ class Guide:
         self.guard = CommandGuard()
         self.guarded = 0  # ticks whose command the collision guard cut down
         self._motion: deque[tuple[float, float, float]] = deque(maxlen=90)  # (t, dx, dyaw)
+        self.formation = Formation(cfg.nav.formation)
 
     @classmethod
     def for_tests(cls, **kwargs) -> Guide:
@@ -95,6 +99,9 @@ class Guide:
             self.robot.planner.hold_progress()
         step = self.robot.process(frame, goal_xy, motion)
         self.arbiter.submit(step.command, self.clock())
+        change = self.formation.update(self.clock(), dx, self.arbiter.selected == "phone")
+        if change is not None:  # the user must hear it to step in behind (or beside again)
+            self.voice.on_arbiter(change)
         return step
 
     def phone_frame(self, frame: DepthFrame, gravity, walking_speed: float = 0.0
@@ -110,7 +117,8 @@ class Guide:
                 self.arbiter.set_speed_cap(cap)
                 self.voice.on_arbiter(event)
         if self.plan_around_human_hazards and self._headings_aligned(walking_speed):
-            self.robot.add_human_points(result.overhead_xy)
+            side = self.formation.lateral_offset(self.voice.config.nav.user.offset_y)
+            self.robot.add_human_points(result.overhead_xy, side)
         # the phone keeps its evade and brake in both conditions: leaving the evade to the
         # planner (which knows only what the phone reported while the pair walked straight)
         # walked the pair into cabinets (seeds 100-107: no trial completed, against 3)

@@ -24,7 +24,7 @@ import numpy as np  # noqa: F401 - used by the docstring example
 
 from coego_nav.depth import ColorFrame, DepthFrame, DepthFrameError
 from coego_nav.geometry import Intrinsics
-from coego_nav.messages import CoverageEvent
+from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_nav.raycast import K_D435  # noqa: F401 - used by the docstring example
 from coego_voice.audio import Audio, AudioSink, NullSink, WavFileSink, pan
 from coego_voice.config import VoiceConfig
@@ -128,12 +128,15 @@ class VoiceLoop:
         return self.records[start:]
 
     def on_arbiter(self, event) -> list[dict]:
-        """The nav module's hook (`ArbiterEvent`, `CoverageEvent`): keep speech coherent with
-        what the robot does."""
+        """The nav module's hook (`ArbiterEvent`, `CoverageEvent`, `FormationEvent`): keep
+        speech coherent with what the robot does."""
         start = len(self.records)
         if isinstance(event, CoverageEvent):
             self._record(event.stamp, "coverage", lost=event.lost,
                          pitch_deg=round(event.pitch_deg, 1))
+        elif isinstance(event, FormationEvent):
+            self._record(event.stamp, "formation", single_file=event.single_file,
+                         reason=event.reason)
         else:
             self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking,
                          reason=event.reason, side=event.side, band=event.band)

@@ -20,7 +20,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coego_nav.messages import CoverageEvent
+from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_voice.config import NarrationSettings, SentinelConfig
 from coego_voice.messages import (
     ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent, Priority,
@@ -109,6 +109,8 @@ class Narrator:
             return self._on_blind(event)
         if isinstance(event, CoverageEvent):
             return self._on_coverage(event)
+        if isinstance(event, FormationEvent):
+            return self._on_formation(event)
         if isinstance(event, SightRestoredEvent):
             self.blind = False
             return []
@@ -282,6 +284,13 @@ class Narrator:
                                       cache_key="status:coverage",
                                       reason=f"phone pitch {e.pitch_deg:.0f} degrees"),
                             interrupt=False)]
+
+    def _on_formation(self, e: FormationEvent) -> list[Action]:
+        """An instruction the user must follow for the pair to go on: always said, after
+        whatever urgent cue is playing."""
+        key = "status:single_file" if e.single_file else "status:side_by_side"
+        return [self._speak(Utterance(self.clock(), STATUS_PHRASES[key], Priority.STATUS,
+                                      cache_key=key, reason=e.reason), interrupt=False)]
 
     def _recent(self, last: tuple[float, str] | None, side: str, now: float) -> bool:
         return last is not None and last[1] == side and now - last[0] <= MERGE_WINDOW_S

@@ -127,4 +127,6 @@ STATUS_PHRASES = {
     "status:blind": "Camera view blocked. Take care.",
     "status:clear": "Path clear.",
     "status:coverage": "Phone pointing down: I may miss obstacles at head height.",
+    "status:single_file": "Narrow passage. Step in behind me.",
+    "status:side_by_side": "Walk beside me again.",
 }

@@ -63,6 +63,17 @@ def test_phone_brake_overrides_apf_and_voice_announces_it(daemon, tmp_path):
     assert any(text.startswith("Stop") for text in voice.spoken), voice.spoken
 
 
+def test_a_phone_that_holds_the_pair_gets_them_single_file_over_the_bus(daemon):
+    """The lamp stays in the phone's view whatever the dog does (the phone camera is fixed):
+    held without progress, the dog node asks for single file and the voice node says it."""
+    bus, nodes = daemon(voice={"nav": {"formation": {"hold_s": 1.0}}})
+    run_for(list(nodes.values()), 3.0)
+    dog, voice = nodes["dog"], nodes["voice"]
+    assert dog.formation.single_file
+    assert "Narrow passage. Step in behind me." in voice.spoken, voice.spoken
+    assert voice.decoder.rejected.total() == 0
+
+
 def test_robot_camera_unplugged_stops_and_the_user_is_told_once(daemon, tmp_path):
     open_room = write_scene(tmp_path, "open2", [])
     bus, nodes = daemon(phone_scene=open_room,

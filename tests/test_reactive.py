@@ -85,6 +85,18 @@ def test_evade_turns_toward_the_freer_side():
     assert out.zone == EVADE and out.command.twist.wz < 0 and out.command.twist.vy <= 0
 
 
+def test_a_step_aside_goes_away_from_the_hazard_even_where_its_side_looks_empty():
+    """A branch tip in the right half of the corridor, nothing of it in the strip beside (out
+    of the camera's view so close), something farther on the left: step left, not toward it."""
+    tip = ((0.6, -0.3, 1.15), (0.68, -0.08, 1.3))
+    far_left = ((1.3, 0.5, 0.0), (1.5, 0.9, 2.0))
+    branch = PhoneBranch(NavConfig())
+    for stamp in (0.0, 0.5, 1.2):  # braking, then stepping aside after brake_hold_s
+        out = branch.process(phone_frame([tip, far_left], stamp=stamp), gravity(0), 0.0)
+    assert out.zone == BRAKE and "stepping aside" in out.command.reason
+    assert out.command.twist.vy > 0 and out.hazard.bearing_deg < 0
+
+
 def test_bending_down_loses_head_height_coverage_once_then_regains_it():
     branch = PhoneBranch(NavConfig())
     first = branch.process(phone_frame([], 0.0, 0.0), gravity(0.0), 1.0)

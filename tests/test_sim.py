@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from coego_nav.geometry import CameraMount
+from coego_nav.messages import Twist
 from coego_nav.raycast import render
 from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
 from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
@@ -182,19 +183,32 @@ def test_user_follows_the_harness_and_bends_now_and_then():
                          for a, b, p in bends)
 
 
-def test_a_shuffling_user_keeps_their_chest_a_walking_one_turns():
-    """The chest camera faces where the torso does: a person edging sideways a few cm/s does
-    not swivel it toward each step (that showed the phone the walls), one who walks does."""
-    def heading_after(vy):
-        robot, user = SimRobot(0, 0, 0), SimUser(-0.9, -0.3, 0, 1.8)
-        for k in range(400):  # 4 s of a pure sidestep to the left
-            robot.step(type("T", (), {"vx": 0.0, "vy": vy, "wz": 0.0})(), 0.01)
-            user.step(k * 0.01, robot, 0.01)
-        return abs(math.degrees(user.heading)), user.y - (-0.3)
-    shuffled, moved = heading_after(0.05)
-    assert moved > 0.1 and shuffled < 45  # followed the step, chest mostly ahead
-    walked, moved = heading_after(0.8)
-    assert moved > 2.0 and walked > 60  # walking sideways: turned toward the way
+def test_the_users_chest_turns_with_the_robot_not_with_each_step():
+    """The harness handle is rigid: sidestepping with the robot, the user keeps facing its
+    way (turning toward each step showed the phone the walls); the robot turning turns them."""
+    robot, user = SimRobot(0, 0, 0), SimUser(-0.9, -0.3, 0, 1.8)
+    for k in range(300):  # 3 s of a brisk sidestep to the left
+        robot.step(Twist(0.0, 0.8, 0.0), 0.01)
+        user.step(k * 0.01, robot, 0.01)
+    assert user.y > 1.5 and abs(math.degrees(user.heading)) < 1.0
+    for k in range(300, 500):  # the robot turns 90 degrees to the left
+        robot.step(Twist(0.0, 0.0, math.pi / 2 if robot.yaw < math.pi / 2 else 0.0), 0.01)
+        user.step(k * 0.01, robot, 0.01)
+    assert math.degrees(user.heading) == pytest.approx(math.degrees(robot.yaw), abs=3.0)
+
+
+def test_a_user_told_to_go_single_file_steps_onto_the_robots_track():
+    robot, user = SimRobot(0, 0, 0), SimUser(-0.9, -0.3, 0, 1.8)
+    for k in range(300):
+        robot.step(Twist(0.5, 0.0, 0.0), 0.01)
+        user.single_file = k >= 100  # told after 1 s of walking
+        user.step(k * 0.01, robot, 0.01)
+    assert abs(user.y) < 0.02 and 0.9 < robot.x - user.x < 1.3  # behind it, on its track
+    for k in range(300, 500):
+        user.single_file = False
+        robot.step(Twist(0.5, 0.0, 0.0), 0.01)
+        user.step(k * 0.01, robot, 0.01)
+    assert user.y == pytest.approx(-0.3, abs=0.02)  # beside it again
 
 
 def test_contacts_are_counted_once_per_episode_with_their_height():

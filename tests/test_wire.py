@@ -14,8 +14,8 @@ from coego_nav.depth import DepthFrame
 from coego_nav.geometry import Intrinsics
 from coego_nav.messages import HumanHazard, Twist, VelocityCommand
 from coego_nav.wire import (
-    Command, Coverage, Decoder, Depth, Encoder, Narration, command_from_wire, command_to_wire,
-    frame_from_wire, frame_to_wire,
+    Command, Coverage, Decoder, Depth, Encoder, Formation, Narration, command_from_wire,
+    command_to_wire, frame_from_wire, frame_to_wire,
 )
 
 KEY = b"0123456789abcdef-test-key"
@@ -122,6 +122,10 @@ def test_other_checks():
     assert dec.decode(enc.encode(Coverage(lost=True, pitch_deg=float("nan"))), 0.0) is None
     assert dec.decode(enc.encode(Narration(text="x" * 600, priority=1)), 0.0) is None
     assert dict(dec.rejected) == {"non_finite": 1, "out_of_range": 1}
+    ok = dec.decode(Encoder("dog").encode(Formation(single_file=True, reason="held 3 s")), 0.0)
+    assert ok.single_file is True and ok.reason == "held 3 s"
+    assert dec.decode(enc.encode(Formation(single_file=False, reason="x" * 600)), 0.0) is None
+    assert dec.rejected["out_of_range"] == 2
 
 
 def test_topic_matching():

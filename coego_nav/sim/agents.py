@@ -2,9 +2,11 @@
 
 - `SimRobot`: planar kinematics under the Go2's physical limits; it follows the arbiter's
   command as fast as its accelerations allow (a command to stop is not a stop).
-- `SimUser`: follows the harness point behind and beside the robot, reacting with a lag, at
-  most at a walking speed; a vertical capsule of the user's height and shoulder width; posture
-  episodes where the chest camera pitches down 30-45 degrees for 1-3 s (the paper's failure).
+- `SimUser`: follows the harness point behind and beside the robot (behind it, on its track,
+  when told to go single file), reacting with a lag, at most at a walking speed, the chest
+  facing the robot's heading (the handle is rigid); a vertical capsule of the user's height
+  and shoulder width; posture episodes where the chest camera pitches down 30-45 degrees for
+  1-3 s (the paper's failure).
 - `Contacts`: distinct contacts of each body with each solid (which one, at what height).
 
 Example:
@@ -66,13 +68,14 @@ class SimRobot:
 
 
 TURN_RATE = 3.0  # rad/s, about 170 deg/s: a walking person's quickest turn of the torso
-TURN_FULL_SPEED = 0.6  # m/s: from this walking speed on, the torso turns at TURN_RATE
 
 
 @dataclass
 class SimUser:
     """A person holding the harness: follows the point `leash` (x back, y side, in the robot's
-    frame) with a reaction lag, turning to face where they walk."""
+    frame; y = 0 while `single_file`) with a reaction lag. The handle is rigid, so the chest
+    turns with the robot's heading, not toward each step: sidestepping with the robot, the
+    user keeps facing the way it faces."""
 
     x: float
     y: float
@@ -87,6 +90,7 @@ class SimUser:
     speed: float = 0.0
     pitch: float = 0.0  # chest camera pitch from posture, radians, + = down
     bends: list = field(default_factory=list)  # (start, end, pitch) episodes
+    single_file: bool = False  # told to step in behind the robot: on its track, not beside
     _history: deque = field(default_factory=lambda: deque(maxlen=400))
 
     @property
@@ -107,22 +111,20 @@ class SimUser:
                 break
         _, rx, ry, ryaw = past
         c, s = math.cos(ryaw), math.sin(ryaw)
-        tx = rx + c * self.leash[0] - s * self.leash[1]
-        ty = ry + s * self.leash[0] + c * self.leash[1]
+        back, side = self.leash[0], 0.0 if self.single_file else self.leash[1]
+        tx = rx + c * back - s * side
+        ty = ry + s * back + c * side
         gx, gy = tx - self.x, ty - self.y
         gap = math.hypot(gx, gy)
         want = min(self.max_speed, self.gain * gap)
         self.speed = _approach(self.speed, want, self.accel * dt, 3 * self.accel * dt)
+        err = (ryaw - self.heading + math.pi) % (2 * math.pi) - math.pi
+        self.heading += max(-TURN_RATE * dt, min(TURN_RATE * dt, err))
         if gap > 0.05:
-            target_heading = math.atan2(gy, gx)
-            err = (target_heading - self.heading + math.pi) % (2 * math.pi) - math.pi
-            # a person shuffling a few centimetres keeps their chest where it was; one who
-            # walks turns to face the way: the turn rate grows with the walking speed
-            rate = TURN_RATE * min(1.0, self.speed / TURN_FULL_SPEED)
-            self.heading += max(-rate * dt, min(rate * dt, err))
+            toward = math.atan2(gy, gx)
             move = self.speed * dt
-            self.x += math.cos(target_heading) * move
-            self.y += math.sin(target_heading) * move
+            self.x += math.cos(toward) * move
+            self.y += math.sin(toward) * move
         self.pitch = next((p for a, b, p in self.bends if a <= t < b), 0.0)
 
     def pose(self) -> tuple[float, float, float, float]:

@@ -4,12 +4,14 @@ over Zenoh) or together on the in-process bus (`coego daemon`, the default on th
 - dog (Go2 compute unit): robot camera -> robot branch (v_APF) -> arbiter, which also takes
   the phone's and teleop's commands and the e-stop from the bus -> collision guard -> driver
   (start-up gate, watchdog, StopMove on exit). Publishes its commands, the arbiter's changes
-  and output, and (every n-th) robot depth frame for the voice node.
+  and output, the pair's formation (single file where the phone holds them) and (every n-th)
+  robot depth frame for the voice node.
 - human (the phone side): phone camera + gravity -> phone branch -> brake/evade commands,
   hazards and coverage. A lost phone camera is reported as lost coverage (the dog slows).
 - voice: depth frames -> the voice loop (trigger, narration, TTS); the arbiter's changes and
-  the coverage state keep speech coherent with motion; a dog node that stops publishing its
-  health is announced ("Stop. The robot is not responding.") once.
+  the coverage state keep speech coherent with motion, formation changes are said; a dog
+  node that stops publishing its health is announced ("Stop. The robot is not responding.")
+  once.
 
 Each node queues what the bus delivers and handles it on its own loop thread; everything a
 node receives goes through one `wire.Decoder`, which counts what it rejects.
@@ -27,7 +29,8 @@ from collections.abc import Callable
 
 from coego_nav.arbiter import Arbiter
 from coego_nav.bus import Bus, Topics
-from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
+from coego_nav.formation import Formation
+from coego_nav.messages import ChangeReason, CoverageEvent, FormationEvent, SourceChange
 from coego_nav.reactive import PhoneBranch
 from coego_nav.robot_branch import RobotBranch
 from coego_nav.safety import CommandGuard
@@ -36,6 +39,7 @@ from coego_nav.wire import (
     Narration, RobotOutput, command_from_wire, command_to_wire, frame_to_wire, hazard_from_wire,
     hazard_to_wire, to_builtins,
 )
+from coego_nav.wire import Formation as FormationMsg  # beside coego_nav.formation.Formation
 from coego_voice.daemon.config import DaemonConfig
 from coego_voice.daemon.health import LoopTimer, rss_mb, write_health_file
 from coego_voice.daemon.robots import Driver, Robot
@@ -159,6 +163,7 @@ class DogNode(Node):
         self.branch = RobotBranch(nav, cfg.voice.mount.to_mount())
         self.arbiter = Arbiter(nav.arbiter, clock)
         self.guard = CommandGuard()  # the collision guard, with its sidestep memory
+        self.formation = Formation(nav.formation)
         self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
         self.goal = (cfg.goal_x, cfg.goal_y)
         self.remote_sources = set(nav.arbiter.inputs) - {"apf"}
@@ -201,9 +206,14 @@ class DogNode(Node):
         frame = reader.take()
         if frame is not None:
             self.frames += 1
-            step = self.branch.process(frame.depth, self.goal, self._motion(now))
+            motion = self._motion(now)
+            step = self.branch.process(frame.depth, self.goal, motion)
             self.arbiter.submit(step.command, now)
             self.publish(self.topics.cmd("apf"), command_to_wire(step.command))
+            change = self.formation.update(now, motion[0], self.arbiter.selected == "phone")
+            if change is not None:  # for the voice node to say: the user must act on it
+                self.publish(self.topics.formation,
+                             FormationMsg(single_file=change.single_file, reason=change.reason))
             every = self.cfg.publish_robot_depth_every
             if every and self.frames % every == 0:
                 if frame.color is not None:  # first: the receiver pairs it with the depth
@@ -316,7 +326,7 @@ class VoiceNode(Node):
         self.last_hazard_at = -math.inf
         self.robot_gone = False
         self.vlm_latency_ms = -1.0
-        for pattern in (self.topics.change, self.topics.coverage):
+        for pattern in (self.topics.change, self.topics.coverage, self.topics.formation):
             self.listen(pattern)
 
     def _handle(self, msg, received: float) -> None:
@@ -333,6 +343,8 @@ class VoiceNode(Node):
                 self.loop.on_arbiter(event)
         elif isinstance(msg, Coverage):
             self.loop.on_arbiter(CoverageEvent(received, msg.lost, msg.pitch_deg))
+        elif isinstance(msg, FormationMsg):
+            self.loop.on_arbiter(FormationEvent(received, msg.single_file, msg.reason))
 
     def _watch_dog(self, now: float) -> None:
         seen = self.peers.get("dog")

@@ -158,6 +158,7 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                 twist = guide.tick(t).twist
                 next_tick += 1.0 / guide.arbiter.cfg.rate_hz
             robot.step(twist, DT)
+            user.single_file = guide.formation.single_file  # told so, out loud, by the guide
             user.step(t, robot, DT)
             clock.t = round(t + DT, 6)
             if math.hypot(robot.x - scene.goal[0], robot.y - scene.goal[1]) < GOAL_TOLERANCE:
