@@ -20,6 +20,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 from coego_nav.config import FormationConfig
@@ -44,8 +45,8 @@ class Formation:
     def update(self, now: float, forward_m: float, holding: bool) -> FormationEvent | None:
         """One robot frame: `forward_m` walked since the last, `holding` while the phone's
         override drives. Returns the change, if this frame makes one."""
-        if forward_m == forward_m:  # NaN: no odometry this frame
-            self._walked += float(forward_m)
+        if isinstance(forward_m, (int, float)) and math.isfinite(forward_m):
+            self._walked += float(forward_m)  # otherwise no odometry this frame
         if not self.cfg.enabled:
             return None
         if not holding:

@@ -60,7 +60,10 @@ def test_formation_can_be_turned_off_and_bad_values_are_refused():
     _, changes = feed(f, 0.0, 6.0, 0.0, holding=True)
     assert changes == [] and not f.single_file
     f = Formation()
-    assert f.update(0.0, math.nan, True) is None  # no odometry this frame: nothing walked
+    for bad in (math.nan, math.inf, None):  # no odometry this frame: nothing walked
+        assert f.update(0.0, bad, True) is None
+    _, changes = feed(f, 0.0, 3.1, 0.0, holding=True)
+    assert [c.single_file for c in changes] == [True]
     with pytest.raises(ConfigError, match="formation.hold_s: must be > 0"):
         FormationConfig(hold_s=0.0)
     with pytest.raises(ConfigError, match="formation.enabled"):
