@@ -251,9 +251,10 @@ def test_coego_has_fewer_user_collisions_than_robot_only(study):
 
 
 @pytest.mark.xfail(reason="known product failure, reported in the issue note: over 50 trials "
-                          "coego_fused has fewer user collisions than coego (1.04 vs 1.14) but "
-                          "is not shorter (83.6 vs 80.0 s): both still stall at the phone's "
-                          "brake-and-sidestep where a hazard leaves less than the pair's width",
+                          "(7b96e1c) coego_fused has more user collisions than coego (1.64 vs "
+                          "1.18) and is not shorter (49.2 vs 47.4 s); in seed 116 its robot, "
+                          "swerving round a branch it had marked, swung the user behind it "
+                          "into the branch",
                    strict=False)
 def test_coego_fused_no_more_collisions_and_faster_than_coego(study):
     def total(cond, key):
