@@ -1,13 +1,13 @@
 """The pair's formation: single file where the phone holds the pair, side by side again once
-through; said to the user, and the sim's user steps in behind."""
+through, and both said to the user (the simulated user's side of it is in test_sim.py)."""
 
 import math
 
 import pytest
 
 from coego_nav.config import ConfigError, FormationConfig, load_nav_config
-from coego_nav.formation import Formation
 from coego_nav.depth import DepthFrame
+from coego_nav.formation import Formation
 from coego_nav.raycast import K_D435
 from coego_nav.reactive import K_PHONE
 from coego_voice.guide import Guide
