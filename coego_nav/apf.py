@@ -4,9 +4,11 @@
 - Repulsion (Khatib): `eta (1/rho - 1/rho0) / rho^2` away from the nearest obstacle cell in each
   of `sectors` angular sectors around the robot, rho being the clearance from the robot's body.
   One term per sector, not per cell, so a long wall pushes no harder than a post, and the two
-  walls of a corridor balance instead of flipping the force from side to side. The phone's
-  human-height layer pushes the same way, with the user's half-width for the robot's radius:
-  its marks sit where the robot's centre would walk the *user* into a hazard.
+  walls of a corridor balance instead of flipping the force from side to side.
+- The phone's human-height layer pushes the same way, with the user's half-width for the
+  robot's radius (its marks sit where the robot's centre would walk the *user* into a
+  hazard), but apart (`ApfPlan.human`), for a sidestep only: the user walks behind the robot
+  on a rigid handle, so a turn away from the mark swings the user the other way, into it.
 - Local minima are APF's known failure: an obstacle dead ahead on the goal line (the forces
   cancel), a U-shaped trap, a narrow passage where the robot stalls or oscillates. They are
   detected (net force small against the attraction, or too little progress over a window) and
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -54,6 +56,7 @@ class ApfPlan:
     goal_distance: float
     subgoal: tuple[float, float] | None = None
     detail: str = ""
+    human: tuple[float, float] = (0.0, 0.0)  # the human-height layer's push, not in `force`
 
 
 def attraction(goal: np.ndarray, cfg: ApfConfig) -> np.ndarray:
@@ -131,9 +134,9 @@ class ApfPlanner:
             return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "arrived", dist)
         obstacles = grid.obstacle_points()
         f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
-        human = grid.human_points()
-        if len(human):  # the user's hazards push like the robot's own, at the user's width
-            f_rep = f_rep + repulsion(human, cfg, grid.cfg.human_half_width)
+        # the user's hazards push like the robot's own, at the user's width, kept apart
+        f_human = tuple(map(float, repulsion(grid.human_points(), cfg,
+                                             grid.cfg.human_half_width)))
         f_att = attraction(goal, cfg)
         total = f_att + f_rep
         if self._escape is None and self._stuck(total, f_att, dist, now):
@@ -143,10 +146,10 @@ class ApfPlanner:
         if self._escape is not None:
             plan = self._escape_plan(grid, goal, dist, now, obstacles, f_rep)
             if plan is not None:
-                return plan
+                return replace(plan, human=f_human)
             detail = "escape ended"
         return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
-                       tuple(map(float, f_rep)), "apf", dist, detail=detail)
+                       tuple(map(float, f_rep)), "apf", dist, detail=detail, human=f_human)
 
     def _stuck(self, total, f_att, dist: float, now: float) -> bool:
         cfg = self.cfg

@@ -148,6 +148,10 @@ class RobotBranch:
             self.admittance.reset()
             return VelocityCommand(stamp, "apf", Twist(), False, plan.mode)
         twist = self.admittance.step(plan.force, dt if dt > 0 else 1 / 30)
+        if plan.human[1]:  # the user's hazards: a sidestep, at the admittance's steady speed
+            lim = self.admittance.cfg.limits
+            vy = twist.vy + plan.human[1] / self.admittance.cfg.damping
+            twist = Twist(twist.vx, max(-lim.vy_max, min(lim.vy_max, vy)), twist.wz)
         return VelocityCommand(stamp, "apf", twist, True, plan.mode)
 
     def add_human_points(self, points_user: np.ndarray, side: float | None = None) -> None:

@@ -274,6 +274,26 @@ def test_human_height_marks_push_the_robot_at_the_users_width():
     free = planner.plan(grid, (3.0, 0.0), now=0.0)
     grid.mark_human(np.array([[0.8, 0.15]]))  # a lamp's mark ahead, a little to the left
     pushed = ApfPlanner(ApfConfig(), 0.35).plan(grid, (3.0, 0.0), now=0.0)
-    assert free.repulsion == (0.0, 0.0)
-    assert pushed.repulsion[0] < 0 and pushed.repulsion[1] < 0  # back and to the right
+    assert free.human == (0.0, 0.0)
+    assert pushed.human[0] < 0 and pushed.human[1] < 0  # back and to the right ...
+    assert pushed.force == free.force and pushed.repulsion == (0.0, 0.0)  # ... kept apart
     assert grid.obstacles.sum() == 0  # the robot's own layer is untouched
+
+
+def test_the_human_layer_sidesteps_the_robot_and_does_not_turn_it():
+    """The user walks behind the robot on a rigid handle: turning away from a mark would swing
+    them the other way, into it; a sidestep moves them with the robot."""
+    cfg = NavConfig()
+    floor = to_z16(render(K_D435, CameraMount(height=0.4, pitch=math.radians(10))))
+
+    def command(marks):
+        branch = RobotBranch(cfg, CameraMount(height=0.4, pitch=math.radians(10)))
+        for i in range(10):
+            if marks is not None:
+                branch.costmap.mark_human(marks)
+            step = branch.process(DepthFrame.from_array(floor, K_D435, i / 30), (3.0, 0.0))
+        return step.command.twist
+
+    free, pushed = command(None), command(np.array([[0.5, 0.25]]))  # ahead, to the left
+    assert pushed.vy < free.vy - 0.1  # to the right, away from the mark
+    assert pushed.wz == pytest.approx(free.wz) and pushed.vx == pytest.approx(free.vx)
