@@ -250,17 +250,21 @@ def test_coego_has_fewer_user_collisions_than_robot_only(study):
     assert total("coego") < total("robot_only")
 
 
+def test_coego_fused_has_no_more_user_collisions_than_coego(study):
+    def total(cond):
+        return sum(r.user_collisions for r in study[cond])
+    assert total("coego_fused") <= total("coego")
+
+
 @pytest.mark.xfail(reason="known product failure, reported in the issue note: over 50 trials "
-                          "(7b96e1c) coego_fused has more user collisions than coego (1.64 vs "
-                          "1.18) and is not shorter (49.2 vs 47.4 s); in seed 116 its robot, "
-                          "swerving round a branch it had marked, swung the user behind it "
-                          "into the branch",
+                          "(ef80922) coego_fused is not shorter than coego (49.4 vs 47.4 s; "
+                          "88% vs 92% completed within 90 s); its sidesteps round the phone's "
+                          "marks also walk the user into walls more often (0.88 vs 0.32)",
                    strict=False)
-def test_coego_fused_no_more_collisions_and_faster_than_coego(study):
-    def total(cond, key):
-        return sum(getattr(r, key) for r in study[cond])
-    assert total("coego_fused", "user_collisions") <= total("coego", "user_collisions")
-    assert total("coego_fused", "completion_s") < total("coego", "completion_s")
+def test_coego_fused_is_faster_than_coego(study):
+    def total(cond):
+        return sum(r.completion_s for r in study[cond])
+    assert total("coego_fused") < total("coego")
     assert all(r.completed for r in study["coego_fused"])
 
 
