@@ -193,9 +193,11 @@ def test_human_brake_stops_the_robot(rig):
 
 
 def test_status_reads_every_node_over_the_bus(rig):
+    # 6 s for 1-s health reports: once in four full runs on 2 busy cores, the human node's
+    # reports did not reach a status client that had just joined within 4 s
     env = {**os.environ, "COEGO_BUS_PASSWORD": PASSWORDS["voice"]}
     out = subprocess.run([sys.executable, "-m", "coego_voice.cli", "status", "--config",
-                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "4"],
+                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "6"],
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     for line in ("dog: up", "human: up", "voice: up", "arbiter on phone", "camera robot:"):
