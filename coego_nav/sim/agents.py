@@ -168,6 +168,7 @@ class Contacts:
             pts = pts[np.argsort(pts[:, 0], kind="stable")]  # by x: a query takes a window
             self.solids.append((s, pts, np.ascontiguousarray(pts[:, 0]), lo, hi))
         self.release = release
+        self._below: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
         self.touching: set[tuple[str, int]] = set()
         self.blocked: set[tuple[str, str]] = set()  # ("robot"|"user", "any") while in contact
         self.contacts: list[Contact] = []
@@ -182,13 +183,26 @@ class Contacts:
         self.contacts += new
         return new
 
-    def _near(self, x, y, reach):
-        """(index, solid, its sample points within `reach` of (x, y) along x and y)."""
+    def _near(self, x, y, reach, top):
+        """(index, solid, its sample points no higher than `top` within `reach` of (x, y)
+        along x and y), in the order of the solid's samples."""
         for i, (s, pts, xs, lo, hi) in enumerate(self.solids):
             if lo[0] - reach <= x <= hi[0] + reach and lo[1] - reach <= y <= hi[1] + reach:
-                a, b = np.searchsorted(xs, (x - reach, x + reach))
-                window = pts[a:b]
+                low, low_xs = self._below_top(i, pts, top)
+                a, b = np.searchsorted(low_xs, (x - reach, x + reach))
+                window = low[a:b]
                 yield i, s, window[np.abs(window[:, 1] - y) <= reach]
+
+    def _below_top(self, i, pts, top) -> tuple[np.ndarray, np.ndarray]:
+        """A solid's samples no higher than `top` (a body's height: fixed per trial), kept:
+        a wall's are a hundred thousand points, and most of a query's work was dropping
+        those above the robot."""
+        key = (i, float(top))
+        kept = self._below.get(key)
+        if kept is None:
+            low = pts[pts[:, 2] <= top]
+            kept = self._below[key] = (low, np.ascontiguousarray(low[:, 0]))
+        return kept
 
     def _episode(self, key, touching: bool, clear: float) -> bool:
         """True when this is the start of a contact."""
@@ -204,8 +218,7 @@ class Contacts:
         out = []
         c, s = math.cos(robot.yaw), math.sin(robot.yaw)
         reach = robot.half_length + 0.5
-        for i, solid, pts in self._near(robot.x, robot.y, reach):
-            low = pts[pts[:, 2] <= robot.body_height]
+        for i, solid, low in self._near(robot.x, robot.y, reach, robot.body_height):
             if len(low) == 0:
                 continue
             dx, dy = low[:, 0] - robot.x, low[:, 1] - robot.y
@@ -227,8 +240,7 @@ class Contacts:
     def _check_user(self, t, user: SimUser) -> list[Contact]:
         out = []
         reach = user.radius + 0.5
-        for i, solid, pts in self._near(user.x, user.y, reach):
-            body = pts[pts[:, 2] <= user.height]
+        for i, solid, body in self._near(user.x, user.y, reach, user.height):
             if len(body) == 0:
                 continue
             gap = np.hypot(body[:, 0] - user.x, body[:, 1] - user.y) - user.radius
