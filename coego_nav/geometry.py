@@ -176,3 +176,14 @@ class CameraMount:
     def T_base_optical(self) -> np.ndarray:  # noqa: N802
         """Base <- camera optical frame: the mount composed with the fixed optical rotation."""
         return two_stage(self.T_base_body(), make_transform(R_BODY_OPTICAL))
+
+
+def pose_delta(a, b) -> tuple[float, float, float]:
+    """Planar pose b = (x, y, yaw) in pose a's frame: the odometry's (dx, dy, dyaw) from a
+    to b, dyaw wrapped to [-pi, pi) (an odometry's yaw may jump by 2 pi)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    dyaw = b[2] - a[2]
+    if not -math.pi <= dyaw < math.pi:
+        dyaw = (dyaw + math.pi) % (2 * math.pi) - math.pi
+    return (c * dx + s * dy, -s * dx + c * dy, dyaw)

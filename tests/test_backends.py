@@ -126,6 +126,25 @@ def test_go2_initializes_channels_and_moves(fake_sdks):
     assert ("Init",) in calls and ("Move", 0.4, 0.0, -0.2) in calls and calls[-1] == ("StopMove",)
 
 
+def test_go2_odometry_is_the_fresh_sport_mode_state(fake_sdks, monkeypatch):
+    from unitree_sdk2py.core.channel import SUBSCRIBERS
+    from unitree_sdk2py.idl.unitree_go.msg.dds_ import IMUState_, SportModeState_
+
+    from coego_voice.daemon import robots
+
+    robot = Go2Robot(Go2Config())
+    assert robot.odometry() is None  # nothing heard yet: dead reckoning
+    on_state = SUBSCRIBERS["rt/sportmodestate"]
+    on_state(SportModeState_(position=[1.5, -0.2, 0.3], imu_state=IMUState_(rpy=[0, 0, 0.7])))
+    assert robot.odometry() == pytest.approx((1.5, -0.2, 0.7))
+    on_state(SportModeState_(position=[float("nan"), 0.0, 0.0]))  # ignored, not stored
+    on_state(object())  # not a state at all: ignored
+    assert robot.odometry() == pytest.approx((1.5, -0.2, 0.7))
+    now = time.monotonic()
+    monkeypatch.setattr(robots.time, "monotonic", lambda: now + robots.ODOMETRY_FRESH_S + 0.1)
+    assert robot.odometry() is None  # stale: no odometry rather than an old pose
+
+
 def test_go2_unreachable_is_one_clear_error(fake_sdks):
     from unitree_sdk2py.core import channel
 

@@ -95,3 +95,15 @@ def test_depth_frame_float_inf_becomes_nan_and_raw_converts():
     raw = DepthFrame.from_array(np.full((480, 640), 1500, np.uint16), K, 1.0)
     assert raw.metres()[5, 5] == pytest.approx(1.5)
     assert raw.metres_to_raw(1.2) == 1200
+
+
+def test_pose_delta_is_the_motion_in_the_first_pose_frame_across_the_yaw_wrap():
+    from coego_nav.geometry import pose_delta
+
+    # facing +y, moved 1 m along world +y: 1 m forward in its own frame
+    assert pose_delta((1.0, 1.0, math.pi / 2), (1.0, 2.0, math.pi / 2)) == pytest.approx(
+        (1.0, 0.0, 0.0))
+    # an odometry yaw jumping from +179 to -179 deg turned 2 deg left, not 358 right
+    dyaw = pose_delta((0, 0, math.radians(179)), (0, 0, math.radians(-179)))[2]
+    assert dyaw == pytest.approx(math.radians(2))
+    assert pose_delta((0, 0, 0.3), (0, 0, 0.31))[2] == 0.31 - 0.3  # small turns: untouched

@@ -208,3 +208,19 @@ def test_sim_robot_carries_its_camera_and_walks(daemon):
     run_for([dog], 2.0)
     assert body.x > x0 + 0.2  # the open room: it walked toward the goal
     assert dog.readers["robot"].source._camera.pose() == pytest.approx(body.pose())
+
+
+def test_the_dog_moves_its_costmap_by_the_odometry_where_the_robot_has_one(daemon):
+    """A base that reports odometry: the costmap's memory follows where it went, not what it
+    was told (here it stands while the APF walks it forward: blocked, slipping)."""
+    bus, nodes = daemon(roles=("dog",))
+    dog = nodes["dog"]
+    dog.robot.odometry = lambda: (2.0, 1.0, 3.1)  # an odometry frame of its own; it stands
+    run_for([dog], 1.5)
+    assert max(c[1] for c in dog.robot.calls if c[0] == "move") > 0.1  # told to walk ...
+    assert dog.branch.costmap.pose == pytest.approx((0.0, 0.0, 0.0))  # ... it did not
+    # without odometry (the dry run) the commands are dead-reckoned
+    bus, nodes = daemon(roles=("dog",))
+    assert nodes["dog"].robot.odometry() is None
+    run_for([nodes["dog"]], 1.5)
+    assert nodes["dog"].branch.costmap.pose[0] > 0.2

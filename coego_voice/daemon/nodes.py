@@ -3,9 +3,10 @@ over Zenoh) or together on the in-process bus (`coego daemon`, the default on th
 
 - dog (Go2 compute unit): robot camera -> robot branch (v_APF) -> arbiter, which also takes
   the phone's and teleop's commands and the e-stop from the bus -> collision guard -> driver
-  (start-up gate, watchdog, StopMove on exit). Publishes its commands, the arbiter's changes
-  and output, the pair's formation (single file where the phone holds them) and (every n-th)
-  robot depth frame for the voice node.
+  (start-up gate, watchdog, StopMove on exit). The base's odometry, where it has one, moves
+  the costmap's memory. Publishes its commands, the arbiter's changes and output, the pair's
+  formation (single file where the phone holds them) and (every n-th) robot depth frame for
+  the voice node.
 - human (the phone side): phone camera + gravity -> phone branch -> brake/evade commands,
   hazards and coverage. A lost phone camera is reported as lost coverage (the dog slows).
 - voice: depth frames -> the voice loop (trigger, narration, TTS); the arbiter's changes and
@@ -30,6 +31,7 @@ from collections.abc import Callable
 from coego_nav.arbiter import Arbiter
 from coego_nav.bus import Bus, Topics
 from coego_nav.formation import Formation
+from coego_nav.geometry import pose_delta
 from coego_nav.messages import ChangeReason, CoverageEvent, FormationEvent, SourceChange
 from coego_nav.reactive import PhoneBranch
 from coego_nav.robot_branch import RobotBranch
@@ -164,7 +166,9 @@ class DogNode(Node):
         self.arbiter = Arbiter(nav.arbiter, clock)
         self.guard = CommandGuard()  # the collision guard, with its sidestep memory
         self.formation = Formation(nav.formation)
+        self.robot = robot
         self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
+        self._last_pose: tuple[float, float, float] | None = None
         self.goal = (cfg.goal_x, cfg.goal_y)
         self.remote_sources = set(nav.arbiter.inputs) - {"apf"}
         self.was_ready = self.ever_ready = self._startup_warned = False
@@ -190,14 +194,18 @@ class DogNode(Node):
             self.arbiter.set_speed_cap(cap)
 
     def _motion(self, now: float) -> tuple[float, float, float]:
-        """Dead reckoning of what was commanded since the last frame (the sport client gives
-        no odometry here): shifts the costmap's memory with the robot."""
-        if self._last_frame_at is None:
-            self._last_frame_at = now
-            return 0.0, 0.0, 0.0
-        dt, self._last_frame_at = min(0.5, now - self._last_frame_at), now
-        vx, vy, wz = self._last_output
-        return vx * dt, vy * dt, wz * dt
+        """The robot's motion since the last frame, to shift the costmap's memory with it:
+        from the base's odometry when it has one, else dead-reckoned from what was commanded
+        (which is wrong exactly when it matters: the robot lagging, slipping or blocked)."""
+        dt = 0.0 if self._last_frame_at is None else min(0.5, now - self._last_frame_at)
+        self._last_frame_at = now
+        pose = self.robot.odometry()
+        if pose is None:
+            self._last_pose = None
+            vx, vy, wz = self._last_output
+            return vx * dt, vy * dt, wz * dt
+        last, self._last_pose = self._last_pose, pose
+        return (0.0, 0.0, 0.0) if last is None else pose_delta(last, pose)
 
     def step(self, now: float) -> None:
         for msg, received in self.drain():

@@ -2,7 +2,8 @@
 the loop does not speak for it.
 
 - `Go2Robot`: Unitree Go2 through unitree_sdk2py (`ChannelFactoryInitialize`, `SportClient`:
-  `Move(vx, vy, vyaw)` at the arbiter's rate, `StopMove`, `Damp`);
+  `Move(vx, vy, vyaw)` at the arbiter's rate, `StopMove`, `Damp`; its odometry from the
+  `rt/sportmodestate` topic);
 - `SimRobotBackend`: the simulator's robot body, integrating what it is told;
 - `DryRunRobot`: logs what it would do.
 
@@ -22,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -47,6 +49,11 @@ class Robot(ABC):
 
     def damp(self) -> None:
         """Joints limp (lies down); only when standing still is safe."""
+
+    def odometry(self) -> tuple[float, float, float] | None:
+        """The base's planar pose (x, y, yaw) in its odometry frame, or None when it has none
+        or none fresh; then the daemon dead-reckons from its commands."""
+        return None
 
     def close(self) -> None:
         """Release the SDK."""
@@ -113,17 +120,26 @@ class SimRobotBackend(Robot):
         with self._lock:
             return self.body.pose()
 
+    def odometry(self) -> tuple[float, float, float]:
+        self._advance()
+        return self.pose()
+
+
+ODOMETRY_FRESH_S = 0.5  # an older sport-mode state is no odometry (it comes at ~500 Hz)
+
 
 class Go2Robot(Robot):
     """Unitree Go2 sport mode. `Move` is sent without reply (API 1008), so it costs the loop
-    nothing; velocity limits are the arbiter's, the SDK documents none."""
+    nothing; velocity limits are the arbiter's, the SDK documents none. The sport-mode state
+    (`rt/sportmodestate`: `position`, `imu_state.rpy`) is the odometry."""
 
     name = "go2"
 
     def __init__(self, cfg):
         try:
-            from unitree_sdk2py.core.channel import ChannelFactoryInitialize
+            from unitree_sdk2py.core.channel import ChannelFactoryInitialize, ChannelSubscriber
             from unitree_sdk2py.go2.sport.sport_client import SportClient
+            from unitree_sdk2py.idl.unitree_go.msg.dds_ import SportModeState_
         except ImportError:
             raise RobotError("the Go2 needs unitree_sdk2py: pip install 'coego[go2]' (on "
                              "Python 3.8 or 3.10; see README, 'The Go2')") from None
@@ -136,6 +152,30 @@ class Go2Robot(Robot):
         except Exception as exc:  # DDS errors have no common type
             raise RobotError(f"Go2: cannot reach the robot on {cfg.interface}: {exc}") from None
         self.client = client
+        self._state_lock = threading.Lock()
+        self._state: tuple[float, float, float, float] | None = None  # x, y, yaw, received
+        try:
+            self._state_sub = ChannelSubscriber("rt/sportmodestate", SportModeState_)
+            self._state_sub.Init(self._on_state, 10)
+        except Exception as exc:  # it can still walk, dead-reckoning
+            log.warning("Go2: no sport-mode state (%s); dead-reckoning from commands", exc)
+
+    def _on_state(self, msg) -> None:
+        """From the SDK's thread: keep the newest pose, if it is one."""
+        try:
+            pose = (float(msg.position[0]), float(msg.position[1]), float(msg.imu_state.rpy[2]))
+        except (AttributeError, IndexError, TypeError, ValueError):
+            return
+        if all(math.isfinite(v) for v in pose):
+            with self._state_lock:
+                self._state = (*pose, time.monotonic())
+
+    def odometry(self) -> tuple[float, float, float] | None:
+        with self._state_lock:
+            state = self._state
+        if state is None or time.monotonic() - state[3] > ODOMETRY_FRESH_S:
+            return None
+        return state[:3]
 
     def move(self, vx: float, vy: float, wz: float) -> None:
         self.client.Move(float(vx), float(vy), float(wz))

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from coego_nav.geometry import pose_delta
 from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
 from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
 from coego_nav.sim.render import Renderer
@@ -76,13 +77,6 @@ def trial_config(user_height: float, robot_height: float = 0.4) -> VoiceConfig:
                                                "chest_height": round(0.72 * user_height, 3)}}})
 
 
-def _pose_delta(a, b) -> tuple[float, float, float]:
-    """b's pose in a's frame: the robot's odometry between two frames."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return (c * dx + s * dy, -s * dx + c * dy, b[2] - a[2])
-
-
 def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene | None = None,
               voice_factory=None, bending: bool = True, user_height: float | None = None,
               keep_trace: bool = True) -> TrialResult:
@@ -131,8 +125,8 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                 if frame.color is not None:
                     voice.push_color(frame.color)
                 pose = robot.pose()
-                goal = _pose_delta(pose, (*scene.goal, 0.0))[:2]
-                guide.robot_frame(frame.depth, goal, _pose_delta(last_pose, pose))
+                goal = pose_delta(pose, (*scene.goal, 0.0))[:2]
+                guide.robot_frame(frame.depth, goal, pose_delta(last_pose, pose))
                 last_pose = pose
                 next_robot += 1.0 / robot_cam.spec.rate_hz
                 contacts.check(t, robot, user)
