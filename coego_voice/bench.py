@@ -13,9 +13,10 @@
 - `arbiter_us`: one arbiter decision (`tick`) with three live inputs (median, microseconds).
 - `render_robot_ms`, `render_phone_ms`: the simulator's ray caster plus sensor model, one
   frame of each camera in the hallway (median).
-- `sim_realtime_factor`: simulated seconds per wall second of a `coego_fused` trial, both
-  cameras at their default rates and resolutions (20 simulated seconds, so the bench stays
-  under two minutes; the issue's figure is for 60).
+- `sim_realtime_factor`: simulated seconds per wall second of one 60-s `coego_fused` trial
+  (less if it reaches the goal sooner), both cameras at their default rates and resolutions;
+  scipy's graph search, which a process's first trial imports, is loaded before the clock
+  starts (a start-up cost, paid once by `coego sim` for all its trials).
 - `zenoh_override_ms_p50`, `_p99`: a phone command published over Zenoh on loopback -> the
   dog node's arbiter output handed to the robot (the node's loop wakes on an override).
 
@@ -140,7 +141,9 @@ def bench_nav(repeat: int = 300) -> dict:
             "human_branch_ms": human_ms, "arbiter_us": statistics.median(ticks) * 1e6}
 
 
-def bench_sim(sim_seconds: float = 20.0) -> dict:
+def bench_sim(sim_seconds: float = 60.0) -> dict:
+    import scipy.sparse.csgraph  # noqa: F401  (start-up, not simulation: see the docstring)
+
     from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
     from coego_nav.sim.render import Renderer
     from coego_nav.sim.scene import hallway

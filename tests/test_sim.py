@@ -258,8 +258,11 @@ def test_coego_fused_has_no_more_user_collisions_than_coego(study):
 
 @pytest.mark.xfail(reason="known product failure, reported in the issue note: over 50 trials "
                           "(ef80922) coego_fused is not shorter than coego (49.4 vs 47.4 s; "
-                          "88% vs 92% completed within 90 s); its sidesteps round the phone's "
-                          "marks also walk the user into walls more often (0.88 vs 0.32)",
+                          "88% vs 92% completed within 90 s); it stops as often (7.6 vs 7.5 "
+                          "overrides): 3 in 4 of the phone's overrides are for what the robot "
+                          "sees itself and plans past for its own body only (cabinets, walls, "
+                          "chairs in the user's corridor), which the human-height layer, made "
+                          "of what hangs, does not cover",
                    strict=False)
 def test_coego_fused_is_faster_than_coego(study):
     def total(cond):
