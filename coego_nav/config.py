@@ -263,6 +263,10 @@ class ReactiveConfig:
     evade_speed: float = 0.3
     evade_turn_rate: float = 0.15  # a slight turn ...
     evade_lateral_speed: float = 0.25  # ... and a sidestep (a quadruped can): the pair shifts
+    # 0: evade whatever is within warning_distance (the paper's zones); > 0: beyond the stop
+    # distance, only what the pair would reach within this many seconds at its walking speed:
+    # farther in time is the planner's, which has the phone's hazards (coego_fused)
+    evade_within_s: float = 0.0
     side_window: float = 1.2  # half-width (m) of the strip compared to pick the freer side
     coverage_speed_cap: float = 0.5  # speed factor while the phone cannot see head height
     overhead_min_height: float = 1.05  # above chairs and low furniture, which the robot sees itself
@@ -284,6 +288,8 @@ class ReactiveConfig:
                 f"must be > stop_distance ({self.stop_distance}), got {self.warning_distance}")
         require(finite(self.evade_lateral_speed) and self.evade_lateral_speed >= 0,
                 "reactive.evade_lateral_speed", "must be >= 0")
+        require(finite(self.evade_within_s) and self.evade_within_s >= 0,
+                "reactive.evade_within_s", f"must be >= 0 s, got {self.evade_within_s!r}")
         require(finite(self.coverage_speed_cap) and 0 <= self.coverage_speed_cap <= 1,
                 "reactive.coverage_speed_cap", "must be in [0, 1]")
 

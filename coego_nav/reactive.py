@@ -262,7 +262,9 @@ class PhoneBranch:
 
     def _decide(self, stamp, hazard, body, x, y, pitch, remembered, events) -> PhoneResult:
         cfg = self.cfg.reactive
-        if hazard is None or hazard.distance > cfg.warning_distance:
+        far_in_time = cfg.evade_within_s > 0 and hazard is not None and hazard.band != "head" \
+            and hazard.distance > cfg.stop_distance and hazard.ttc_s > cfg.evade_within_s
+        if hazard is None or hazard.distance > cfg.warning_distance or far_in_time:
             self._brake_since = None
             cmd = VelocityCommand(stamp, "phone", Twist(), False, "clear")
             return PhoneResult(cmd, INACTIVE, None, pitch, self.coverage_lost, False, events)

@@ -63,6 +63,28 @@ def test_floor_only_is_inactive_and_a_head_height_lamp_is_not():
     assert stop.zone == BRAKE and stop.command.braking
 
 
+def test_an_evade_zone_in_time_leaves_what_is_far_at_a_slow_walk_to_the_planner():
+    """`evade_within_s`: beyond the stop distance, only what the pair reaches that soon at
+    its walking speed. A cabinet's top 1.4 m ahead at 1 m/s is 1.4 s away (evade); at
+    0.4 m/s, 3.5 s (the planner's); within the stop distance the brake does not depend on
+    it; head height is evaded by distance, as in the paper; 0 is the paper's zones."""
+    cabinet = ((1.4, -0.3, 0.0), (1.9, 0.3, 1.2))  # torso height
+    cfg = NavConfig()
+
+    def zone(box, speed, within=2.0):
+        cfg.reactive.evade_within_s = within
+        result = PhoneBranch(cfg).process(phone_frame([box]), gravity(0), speed)
+        return result.zone
+
+    assert zone(cabinet, 1.0) == EVADE
+    assert zone(cabinet, 0.4) == INACTIVE
+    assert zone(cabinet, 0.0) == INACTIVE  # standing still, nothing comes nearer
+    assert zone(cabinet, 0.4, within=0.0) == EVADE
+    near = ((0.6, -0.3, 0.0), (1.0, 0.3, 1.2))
+    assert zone(near, 0.4) == BRAKE and zone(near, 0.0) == BRAKE  # standing: ttc is inf
+    assert zone(lamp(1.4), 0.4) == EVADE  # head height: by distance
+
+
 def test_outside_the_body_corridor_or_too_low_does_not_count():
     beside = ((0.7, 0.8, 0.5), (1.0, 1.1, 1.8))  # a pole beside the path
     ankle = ((0.7, -0.3, 0.0), (1.0, 0.3, 0.15))  # a kerb below the knee
