@@ -264,8 +264,9 @@ class ReactiveConfig:
     evade_turn_rate: float = 0.15  # a slight turn ...
     evade_lateral_speed: float = 0.25  # ... and a sidestep (a quadruped can): the pair shifts
     # 0: evade whatever is within warning_distance (the paper's zones); > 0: beyond the stop
-    # distance, only what the pair would reach within this many seconds at its walking speed:
-    # farther in time is the planner's, which has the phone's hazards (coego_fused)
+    # distance, only what the pair would reach within this many seconds at its walking speed
+    # (head height always by distance): farther is the planner's, which has the phone's
+    # hazards (coego_fused)
     evade_within_s: float = 0.0
     side_window: float = 1.2  # half-width (m) of the strip compared to pick the freer side
     coverage_speed_cap: float = 0.5  # speed factor while the phone cannot see head height
