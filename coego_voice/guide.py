@@ -119,9 +119,10 @@ class Guide:
         if self.plan_around_human_hazards and self._headings_aligned(walking_speed):
             side = self.formation.lateral_offset(self.voice.config.nav.user.offset_y)
             self.robot.add_human_points(result.overhead_xy, side)
-        # the phone keeps its evade and brake in both conditions: leaving the evade to the
-        # planner (which knows only what the phone reported while the pair walked straight)
-        # walked the pair into cabinets (seeds 100-107: no trial completed, against 3)
+        # the phone keeps its brake and its evade in both conditions: leaving every evade to
+        # the planner (which knows only what the phone reported while the pair walked straight)
+        # walked the pair into cabinets (seeds 100-107: no trial completed, against 3); only
+        # what is far in time can be left to it (`reactive.evade_within_s`, coego_fused)
         self.arbiter.submit(result.command, self.clock())
         now = self.clock()
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone

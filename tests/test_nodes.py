@@ -215,12 +215,12 @@ def test_the_dog_moves_its_costmap_by_the_odometry_where_the_robot_has_one(daemo
     was told (here it stands while the APF walks it forward: blocked, slipping)."""
     bus, nodes = daemon(roles=("dog",))
     dog = nodes["dog"]
-    dog.robot.odometry = lambda: (2.0, 1.0, 3.1)  # an odometry frame of its own; it stands
+    dog.driver.robot.odometry = lambda: (2.0, 1.0, 3.1)  # an odometry frame of its own; it stands
     run_for([dog], 1.5)
-    assert max(c[1] for c in dog.robot.calls if c[0] == "move") > 0.1  # told to walk ...
+    assert max(c[1] for c in dog.driver.robot.calls if c[0] == "move") > 0.1  # told to walk ...
     assert dog.branch.costmap.pose == pytest.approx((0.0, 0.0, 0.0))  # ... it did not
     # without odometry (the dry run) the commands are dead-reckoned
     bus, nodes = daemon(roles=("dog",))
-    assert nodes["dog"].robot.odometry() is None
+    assert nodes["dog"].driver.robot.odometry() is None
     run_for([nodes["dog"]], 1.5)
     assert nodes["dog"].branch.costmap.pose[0] > 0.2

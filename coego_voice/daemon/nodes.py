@@ -166,7 +166,6 @@ class DogNode(Node):
         self.arbiter = Arbiter(nav.arbiter, clock)
         self.guard = CommandGuard()  # the collision guard, with its sidestep memory
         self.formation = Formation(nav.formation)
-        self.robot = robot
         self.driver = Driver(robot, cfg.watchdog.command_timeout_s, clock)
         self._last_pose: tuple[float, float, float] | None = None
         self.goal = (cfg.goal_x, cfg.goal_y)
@@ -199,7 +198,7 @@ class DogNode(Node):
         (which is wrong exactly when it matters: the robot lagging, slipping or blocked)."""
         dt = 0.0 if self._last_frame_at is None else min(0.5, now - self._last_frame_at)
         self._last_frame_at = now
-        pose = self.robot.odometry()
+        pose = self.driver.robot.odometry()
         if pose is None:
             self._last_pose = None
             vx, vy, wz = self._last_output
