@@ -12,9 +12,11 @@ from coego_nav.messages import Twist
 from coego_nav.raycast import render
 from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
 from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
-from coego_nav.sim.render import K_D435_SIM, Renderer, SensorModel, camera_pose
+from coego_nav.sim.render import (
+    K_D435_SIM, LABEL_ID, Renderer, SensorModel, camera_pose, colorize,
+)
 from coego_nav.sim.scene import (
-    PERSON_ONLY, Box, Cylinder, Scene, SceneError, hallway, load_scene,
+    PALETTE, PERSON_ONLY, Box, Cylinder, Scene, SceneError, hallway, load_scene,
 )
 from coego_nav.sources import SourceError
 from coego_voice import sim_cmd
@@ -103,6 +105,18 @@ def test_sensor_model_noise_grows_with_depth_squared_and_drops_out():
     assert (near == 0).mean() == pytest.approx(0.05, abs=0.02)
     assert (model.apply(np.full((10, 10), 0.1, np.float32)) == 0).all()  # below min range
     assert (model.apply(np.full((10, 10), 6.0, np.float32)) == 0).all()  # beyond max range
+
+
+def test_colour_is_the_labels_palette_darkened_with_depth():
+    labels = np.array([[LABEL_ID["cabinet"]] * 5, [LABEL_ID["lamp"]] * 5], np.uint8)
+    depth = np.array([[0.0, 1.2345, 4.0, 12.0, np.nan]] * 2, np.float32)
+    rgb = colorize(labels, depth).astype(int)
+    palette = np.array([PALETTE["cabinet"], PALETTE["lamp"]])[:, None, :]
+    shade = np.clip(1.0 - 0.06 * np.nan_to_num(depth), 0.5, 1.0)[..., None]
+    assert np.abs(rgb - (palette * shade).astype(int)).max() <= 1  # the table's 1 mm steps
+    assert (rgb[:, 0] == palette[:, 0]).all() and (rgb[:, 4] == palette[:, 0]).all()
+    assert (rgb[:, 3] == palette[:, 0] // 2).all()  # far: half as bright, no darker
+    assert (colorize(labels) == palette).all()
 
 
 def test_mock_cameras_behave_like_cameras():
