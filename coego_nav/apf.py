@@ -9,6 +9,12 @@
   robot's radius (its marks sit where the robot's centre would walk the *user* into a
   hazard), but apart (`ApfPlan.human`), for a sidestep only: the user walks behind the robot
   on a rigid handle, so a turn away from the mark swings the user the other way, into it.
+- Planning for the pair (`pair_side`, coego_fused): the user walks the robot's track shifted
+  by their side offset, so a path for the robot's centre is searched on a cost that keeps
+  *both* bodies clear (`Costmap.pair_cost`), and the attraction points along it at the goal's
+  strength; the repulsion then acts only at the last `PAIR_RHO0`, since the path already keeps
+  the robot's distance. A gap narrower than the pair has no such path: the field plans for the
+  robot alone there, and the phone and the formation (single file) look after the user.
 - Local minima are APF's known failure: an obstacle dead ahead on the goal line (the forces
   cancel), a U-shaped trap, a narrow passage where the robot stalls or oscillates. They are
   detected (net force small against the attraction, or too little progress over a window) and
@@ -44,10 +50,13 @@ REPLAN_S = 0.2  # the escape's search reruns at 5 Hz; the subgoal holds still in
 SIGHT_KNOWN = 2.0  # m of the line to the goal that must be on the map to call it in sight
 UNSEEN_WEIGHT = 6.0  # extra search weight of a cell never in view (inflation adds at most 4)
 SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell
+PAIR_USER_MARGIN = 0.07  # m the pair's path keeps the user's body beyond the phone's corridor
+PAIR_MIN_GAIN = 1.0  # m nearer the goal a pair's path must lead, or the pair does not fit
+PAIR_RHO0 = 0.15  # m: along the pair's path, the robot's repulsion is only a last resort
 
 @dataclass(frozen=True)
 class ApfPlan:
-    """One planning step. `mode`: apf | escape | arrived | unreachable | invalid_goal."""
+    """One planning step. `mode`: apf | pair | escape | arrived | unreachable | invalid_goal."""
 
     force: tuple[float, float]
     attraction: tuple[float, float]
@@ -107,6 +116,7 @@ class ApfPlanner:
         self._escape: tuple[float, float] | None = None  # (since, goal distance when stuck)
         self._side = 0  # +1: the escape goes round the left of the goal line, -1: the right
         self._sub: tuple[float, float, float] | None = None  # subgoal (odometry x, y), time
+        self._pair_sub: tuple[float, float, float] | None = None  # ... of the pair's path
         self.escapes = 0
 
     def reset(self) -> None:
@@ -114,14 +124,20 @@ class ApfPlanner:
         self._escape = None
         self._side = 0
         self._sub = None
+        self._pair_sub = None
 
     def hold_progress(self) -> None:
         """The robot is not moving on purpose (replayed stills, a brake): progress toward the
         goal cannot be judged, so the no-progress rule must not fire."""
         self._progress.clear()
 
-    def plan(self, grid: Costmap, goal_xy, now: float) -> ApfPlan:
-        """Force for the robot at the origin of `grid`, toward `goal_xy` (F_R)."""
+    def plan(self, grid: Costmap, goal_xy, now: float, pair_side: float | None = None,
+             user_half_width: float = 0.33) -> ApfPlan:
+        """Force for the robot at the origin of `grid`, toward `goal_xy` (F_R).
+
+        With `pair_side` (the user's offset across the robot's track, m), the attraction
+        points along a path searched for the pair, both bodies clear (`Costmap.pair_cost`),
+        at the goal's strength; where no such path exists, the field plans for the robot."""
         cfg = self.cfg
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)[:2]
         if goal.shape != (2,) or not np.isfinite(goal).all():
@@ -138,6 +154,16 @@ class ApfPlanner:
         f_human = tuple(map(float, repulsion(grid.human_points(), cfg,
                                              grid.cfg.human_half_width)))
         f_att = attraction(goal, cfg)
+        mode = "apf"
+        if pair_side is not None and self._escape is None:
+            sub = self._pair_subgoal(grid, goal, now, float(pair_side), user_half_width)
+            if sub is not None:
+                n = float(np.hypot(*sub))
+                f_att = sub / max(n, 1e-9) * float(np.hypot(*f_att))
+                f_rep = repulsion(obstacles, cfg, self.inscribed_radius, rho0=PAIR_RHO0)
+                mode = "pair"
+        else:
+            self._pair_sub = None
         total = f_att + f_rep
         if self._escape is None and self._stuck(total, f_att, dist, now):
             self._escape = (now, dist)
@@ -149,7 +175,7 @@ class ApfPlanner:
                 return replace(plan, human=f_human)
             detail = "escape ended"
         return ApfPlan((float(total[0]), float(total[1])), tuple(map(float, f_att)),
-                       tuple(map(float, f_rep)), "apf", dist, detail=detail, human=f_human)
+                       tuple(map(float, f_rep)), mode, dist, detail=detail, human=f_human)
 
     def _stuck(self, total, f_att, dist: float, now: float) -> bool:
         cfg = self.cfg
@@ -218,15 +244,43 @@ class ApfPlanner:
                 limits.append(lo / comp)
         return min([dist] + limits)
 
+    def _pair_subgoal(self, grid: Costmap, goal: np.ndarray, now: float, side: float,
+                      user_half_width: float):
+        """The farthest point within `escape_lookahead` of a path that keeps both bodies
+        clear, in clear sight of the pair; None where no path brings the goal nearer (a gap
+        narrower than the pair). Searched every `REPLAN_S`, held in the odometry frame."""
+        if self._pair_sub is not None and now - self._pair_sub[2] < REPLAN_S:
+            return None if self._pair_sub[0] is None else _from_odometry(grid, self._pair_sub)
+        cost = grid.pair_cost(side, user_half_width + PAIR_USER_MARGIN)
+        start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
+        extra = np.where(grid.known, 0.0, UNSEEN_WEIGHT)
+        path = path_toward(cost, start, self._goal_cell(grid, goal), extra=extra)
+        dist = float(np.hypot(*goal))
+        gain = dist - float(np.hypot(*(goal - _cell_centre(grid, path[-1]))))
+        if gain < min(PAIR_MIN_GAIN, dist - self.cfg.goal_tolerance):
+            self._pair_sub = (None, None, now)  # the pair cannot get nearer: no pair path
+            return None
+        sub = self._in_sight_along(grid, cost, path, start)
+        self._pair_sub = (*_to_odometry(grid, sub), now)
+        return sub
+
+    def _in_sight_along(self, grid: Costmap, cost: np.ndarray, path, start) -> np.ndarray:
+        """F_R centre of the farthest cell of `path` within `escape_lookahead` that `start`
+        sees in a clear straight line on `cost` (else the path's next cell)."""
+        reach = path[:max(2, int(round(self.cfg.escape_lookahead / grid.cfg.resolution)) + 1)]
+        pick = reach[1]
+        for cell in reach[:0:-2]:  # from the far end back: the first one in clear sight
+            if segment_clear(cost, start, cell):
+                pick = cell
+                break
+        return _cell_centre(grid, pick)
+
     def _subgoal(self, grid: Costmap, goal, goal_ij, start, now: float):
         """The farthest point of the searched path, within `escape_lookahead`, that the robot
         sees in a clear straight line. The search reruns every `REPLAN_S`; in between, the
         subgoal is kept fixed in the odometry frame."""
-        px, py, yaw = grid.pose
-        c, s = math.cos(yaw), math.sin(yaw)
         if self._sub is not None and now - self._sub[2] < REPLAN_S:
-            dx, dy = self._sub[0] - px, self._sub[1] - py
-            return np.array([c * dx + s * dy, -s * dx + c * dy])
+            return _from_odometry(grid, self._sub)
         # what the camera has not seen may be a wall it has not seen: going there costs more
         # than hugging a known obstacle, so a path leaves through the seen gap, not round
         # the back of a wall whose near end is still out of view
@@ -239,14 +293,29 @@ class ApfPlanner:
         if float(np.hypot(*np.subtract(path[-1], start))) * res <= UNREACHABLE_WITHIN:
             self._sub = None
             return None
-        reach = path[:max(2, int(round(self.cfg.escape_lookahead / res)) + 1)]
-        pick = reach[1]
-        for cell in reach[:0:-2]:  # from the far end back: the first one in clear sight
-            if segment_clear(grid.cost, start, cell):
-                pick = cell
-                break
-        sub = np.array([grid.x0 + (pick[0] + 0.5) * res, grid.y0 + (pick[1] + 0.5) * res])
+        sub = self._in_sight_along(grid, grid.cost, path, start)
         if not self._side:
             self._side = 1 if goal[0] * sub[1] - goal[1] * sub[0] >= 0 else -1
-        self._sub = (px + c * sub[0] - s * sub[1], py + s * sub[0] + c * sub[1], now)
+        self._sub = (*_to_odometry(grid, sub), now)
         return sub
+
+
+def _cell_centre(grid: Costmap, cell) -> np.ndarray:
+    """F_R centre of grid cell (i, j)."""
+    res = grid.cfg.resolution
+    return np.array([grid.x0 + (cell[0] + 0.5) * res, grid.y0 + (cell[1] + 0.5) * res])
+
+
+def _to_odometry(grid: Costmap, p: np.ndarray) -> tuple[float, float]:
+    """An F_R point in the odometry frame, where it stays put while the robot moves."""
+    px, py, yaw = grid.pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return px + c * p[0] - s * p[1], py + s * p[0] + c * p[1]
+
+
+def _from_odometry(grid: Costmap, held) -> np.ndarray:
+    """An odometry-frame point `held` (x, y, ...) back in today's F_R."""
+    px, py, yaw = grid.pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = held[0] - px, held[1] - py
+    return np.array([c * dx + s * dy, -s * dx + c * dy])

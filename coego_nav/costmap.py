@@ -44,6 +44,20 @@ def inflate(obstacles: np.ndarray, resolution: float, inscribed_radius: float,
     return np.clip(cost, 0, 254).astype(np.uint8)
 
 
+def shifted_across(mask: np.ndarray, cells: int) -> np.ndarray:
+    """`mask` moved by `cells` columns (+: toward +y, the robot's left), emptied where it
+    moves in from beyond the grid."""
+    if cells == 0:
+        return mask.copy()
+    out = np.zeros_like(mask)
+    if abs(cells) < mask.shape[1]:
+        if cells > 0:
+            out[:, cells:] = mask[:, :-cells]
+        else:
+            out[:, :cells] = mask[:, -cells:]
+    return out
+
+
 class _OdomMemory:
     """When each cell of a fixed odometry-frame grid was last marked. Remembering in a fixed
     frame, not by warping the rolling grid, keeps sub-cell motion from rounding away frame
@@ -271,10 +285,24 @@ class Costmap:
         """The human-height layer Nav2-inflated by the user's half-width, for a look at it
         (plots, tests). It is kept out of `cost`: the robot fits under a lamp, and marks in
         the combined map closed the one passage beside a branch to the escape's search, which
-        turned the pair round. The layer pushes the field (`human_points`) instead, and the
-        phone's own brake guards the user; nothing on the control path reads this."""
+        turned the pair round. The layer pushes the field (`human_points`) and enters the
+        pair's cost (`pair_cost`) instead, and the phone's own brake guards the user; nothing
+        on the control path reads this."""
         r = self.cfg.human_half_width
         return inflate(self._human, self.cfg.resolution, r, r + 0.25, self.cfg.cost_scaling_factor)
+
+    def pair_cost(self, side: float, user_radius: float, spread: float = 0.45) -> np.ndarray:
+        """Cost of the robot's centre in each cell for the *pair*: the robot's own cost, or,
+        if higher, the cost of where that puts the user, `side` m across the robot's track
+        (the user walks the track shifted by it). The user's obstacles are the robot's, moved
+        by -side, and the human-height layer (already stored so); they are inflated by
+        `user_radius` (253 within it) and fade out over `spread` beyond it."""
+        res = self.cfg.resolution
+        user = shifted_across(self.obstacles, int(round(-side / res))) | self._human
+        user_cost = inflate(user, res, user_radius, user_radius + spread,
+                            self.cfg.cost_scaling_factor)
+        user_cost[user_cost == LETHAL] = INSCRIBED  # the robot's centre there hits nothing
+        return np.maximum(self.cost, user_cost)
 
     def human_points(self) -> np.ndarray:
         """(N, 2) F_R centres of the human-height layer's marked cells (where the robot's

@@ -74,6 +74,9 @@ class RobotBranch:
         self.counters: Counter[str] = Counter()
         self._rays: dict[tuple, _Rays] = {}
         self._last_stamp: float | None = None
+        # where the user walks across the robot's track (m, + left) when the planner plans
+        # for the pair; None: for the robot's body alone
+        self.pair_side: float | None = None
 
     def reset(self) -> None:
         """A new scene: forget the map, the velocity and the escape state."""
@@ -134,7 +137,8 @@ class RobotBranch:
             return self._stop(frame.stamp, f"bad odometry: {exc}")
         seen, n_points = self.obstacle_cells(frame)
         self.costmap.update_seen(seen, frame.stamp, dt)
-        plan = self.planner.plan(self.costmap, goal_xy, frame.stamp)
+        plan = self.planner.plan(self.costmap, goal_xy, frame.stamp, self.pair_side,
+                                 self.cfg.user.half_width)
         return RobotStep(self.decide(plan, frame.stamp, dt), plan, n_points)
 
     def decide(self, plan: ApfPlan, stamp: float, dt: float) -> VelocityCommand:

@@ -2,7 +2,8 @@
 
 - robot depth -> the voice loop's sentinel (narration) and the robot branch (v_APF);
 - phone depth + gravity -> the phone branch (v_human), its coverage state (a speed cap and one
-  spoken warning) and, optionally, its hazards into the robot's human-height costmap layer;
+  spoken warning) and, optionally (coego_fused), its hazards into the robot's human-height
+  costmap layer, with the robot's planner planning for the pair (both bodies clear);
 - the formation: where the phone holds the pair without progress, the user is asked to step
   in behind the robot (single file), and beside it again once through;
 - `tick` runs the arbiter; each change of its source becomes an `ArbiterEvent` for the
@@ -97,6 +98,9 @@ class Guide:
         if self.arbiter.selected != "apf":
             # another source drives (a brake, a sidestep): no progress is not a local minimum
             self.robot.planner.hold_progress()
+        if self.plan_around_human_hazards:  # the planner plans for both bodies
+            self.robot.pair_side = self.formation.lateral_offset(
+                self.voice.config.nav.user.offset_y)
         step = self.robot.process(frame, goal_xy, motion)
         self.arbiter.submit(step.command, self.clock())
         change = self.formation.update(self.clock(), dx, self.arbiter.selected == "phone")

@@ -297,3 +297,51 @@ def test_the_human_layer_sidesteps_the_robot_and_does_not_turn_it():
     free, pushed = command(None), command(np.array([[0.5, 0.25]]))  # ahead, to the left
     assert pushed.vy < free.vy - 0.1  # to the right, away from the mark
     assert pushed.wz == pytest.approx(free.wz) and pushed.vx == pytest.approx(free.vx)
+
+
+def _walls(*boxes) -> np.ndarray:
+    """Obstacle points (F_R, 0.3 m high) filling axis-aligned boxes, every 2.5 cm."""
+    pts = []
+    for (x0, y0), (x1, y1) in boxes:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.025), np.arange(y0, y1, 0.025))
+        pts.append(np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.3)], 1))
+    return np.concatenate(pts)
+
+
+def test_the_pair_cost_keeps_the_user_clear_as_well_as_the_robot():
+    grid = Costmap(CostmapConfig())
+    grid.update(_walls(((0.5, -0.6), (1.5, -0.55))))  # a cabinet's face 0.55 m to the right
+    cost = grid.pair_cost(side=-0.3, user_radius=0.4)  # the user walks 0.3 m to the right
+    at = lambda c, x, y: int(c[grid.to_cell(x, y)])  # noqa: E731
+    assert at(grid.cost, 1.0, 0.0) < INSCRIBED  # the robot alone passes here ...
+    assert at(cost, 1.0, 0.0) == INSCRIBED  # ... with the user 0.25 m from the face
+    assert at(cost, 1.0, 0.3) < INSCRIBED  # moved over by 0.3 m, both clear
+    assert at(grid.pair_cost(side=0.0, user_radius=0.4), 1.0, 0.0) < INSCRIBED  # single file
+    assert (cost >= grid.cost).all()  # never cheaper than for the robot alone
+    grid.mark_human(np.array([[1.0, 0.9]]))  # a lamp's mark, where the robot walks the user in
+    assert at(grid.pair_cost(side=-0.3, user_radius=0.4), 1.0, 0.6) == INSCRIBED
+
+
+HALL = ((-1.0, 1.1), (3.5, 1.2)), ((-1.0, -1.2), (3.5, -1.1))  # a 2.2 m hallway in F_R
+
+
+def test_the_pair_planner_moves_over_for_the_user_before_the_cabinet():
+    grid = Costmap(CostmapConfig())
+    grid.update(_walls(*HALL, ((1.2, -1.1), (1.7, -0.25))))  # a cabinet on the right
+    alone = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), now=0.0)
+    pair = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=-0.3,
+                                             user_half_width=0.33)
+    assert alone.mode == "apf" and pair.mode == "pair"
+    assert pair.force[1] > alone.force[1] + 0.3  # over to the left, for the user's sake
+    assert np.hypot(*pair.attraction) == pytest.approx(np.hypot(*alone.attraction))  # no slower
+    single = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=0.0)
+    assert single.force[1] < pair.force[1]  # in single file the user walks the robot's track
+
+
+def test_a_gap_too_narrow_for_the_pair_leaves_the_robot_to_plan_for_itself():
+    grid = Costmap(CostmapConfig())
+    gap = ((1.2, 0.45), (1.7, 1.1)), ((1.2, -1.1), (1.7, -0.45))  # 0.9 m: the robot fits
+    grid.update(_walls(*HALL, *gap))
+    alone = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), now=0.0)
+    pair = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=-0.3)
+    assert pair.mode == "apf" and pair.force == alone.force

@@ -167,3 +167,19 @@ def test_phone_points_reach_the_costmap_only_once_the_pair_walks_straight():
     assert marks((0.0, 0.0, 0.0), 0.6) == 0  # the robot stands
     assert marks((0.02, 0.0, 0.0), 0.0) == 0  # the user stands
     assert marks((0.02, 0.0, math.radians(2.0)), 0.6) == 0  # turning 60 deg/s
+
+
+def test_the_fused_guide_plans_for_the_pair_as_it_walks():
+    """coego_fused plans for both bodies, the user where the formation puts them: beside the
+    robot, or on its track in single file; the paper's system plans for the robot alone."""
+    for fused in (False, True):
+        clock = Clock()
+        guide = Guide.for_tests(clock=clock, plan_around_human_hazards=fused)
+        frame = DepthFrame.from_array(robot_depth(guide), K_D435, 0.0)
+        step = guide.robot_frame(frame, (3.0, 0.0))
+        beside = guide.voice.config.nav.user.offset_y
+        assert guide.robot.pair_side == (beside if fused else None)
+        assert step.plan.mode == ("pair" if fused else "apf")
+    guide.formation.single_file = True
+    guide.robot_frame(DepthFrame.from_array(robot_depth(guide), K_D435, 0.1), (3.0, 0.0))
+    assert guide.robot.pair_side == 0.0

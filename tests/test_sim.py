@@ -270,11 +270,6 @@ def test_coego_fused_has_no_more_user_collisions_than_coego(study):
     assert total("coego_fused") <= total("coego")
 
 
-@pytest.mark.xfail(reason="known product failure on these seeds, reported in the issue note: "
-                          "over seeds 100-149 coego_fused is faster than coego (42.1 vs 47.4 s) "
-                          "and over 0-11 too (40.3 vs 47.1 s), but not on these two (52.7 vs "
-                          "51.8 s): its lead is a few seconds against a spread of 10-20 s",
-                   strict=False)
 def test_coego_fused_is_faster_than_coego(study):
     def total(cond):
         return sum(r.completion_s for r in study[cond])
