@@ -189,7 +189,12 @@ def test_human_brake_stops_the_robot(rig):
                               if c["call"] == "Move" and c["args"] == [0.0, 0.0, 0.0]], 5,
                      "a standing Move")
     assert stand
-    wait_for(lambda: any(s.startswith("Stop") for s in rig.said), 5, "the voice to say stop")
+    # 10 s: once in a full run on a slow phase of 2 cores, 5 s was too short
+    try:
+        wait_for(lambda: any(s.startswith("Stop") for s in rig.said), 10, "the voice to say stop")
+    except AssertionError:
+        print("said:", rig.said, "\n", rig.logs())
+        raise
 
 
 def test_status_reads_every_node_over_the_bus(rig):
