@@ -52,6 +52,8 @@ UNSEEN_WEIGHT = 6.0  # extra search weight of a cell never in view (inflation ad
 SIGHT_BELOW = 200  # cost a line of sight may not reach: 0.42 m from an obstacle cell
 PAIR_USER_MARGIN = 0.07  # m the pair's path keeps the user's body beyond the phone's corridor
 PAIR_MIN_GAIN = 1.0  # m nearer the goal a pair's path must lead, or the pair does not fit
+PAIR_LOOKAHEAD = 2.5  # m along the pair's path for its subgoal: farther than the escape's, so
+# the pair turns gently (seeds 100-149: 42.2 -> 41.0 s, user collisions 0.94 -> 0.82 over 1.5 m)
 PAIR_RHO0 = 0.15  # m: along the pair's path, the robot's repulsion is only a last resort
 
 @dataclass(frozen=True)
@@ -246,7 +248,7 @@ class ApfPlanner:
 
     def _pair_subgoal(self, grid: Costmap, goal: np.ndarray, now: float, side: float,
                       user_half_width: float):
-        """The farthest point within `escape_lookahead` of a path that keeps both bodies
+        """The farthest point within `PAIR_LOOKAHEAD` of a path that keeps both bodies
         clear, in clear sight of the pair; None where no path brings the goal nearer (a gap
         narrower than the pair). Searched every `REPLAN_S`, held in the odometry frame."""
         if self._pair_sub is not None and now - self._pair_sub[2] < REPLAN_S:
@@ -260,14 +262,17 @@ class ApfPlanner:
         if gain < min(PAIR_MIN_GAIN, dist - self.cfg.goal_tolerance):
             self._pair_sub = (None, None, now)  # the pair cannot get nearer: no pair path
             return None
-        sub = self._in_sight_along(grid, cost, path, start)
+        sub = self._in_sight_along(grid, cost, path, start, PAIR_LOOKAHEAD)
         self._pair_sub = (*_to_odometry(grid, sub), now)
         return sub
 
-    def _in_sight_along(self, grid: Costmap, cost: np.ndarray, path, start) -> np.ndarray:
-        """F_R centre of the farthest cell of `path` within `escape_lookahead` that `start`
-        sees in a clear straight line on `cost` (else the path's next cell)."""
-        reach = path[:max(2, int(round(self.cfg.escape_lookahead / grid.cfg.resolution)) + 1)]
+    def _in_sight_along(self, grid: Costmap, cost: np.ndarray, path, start,
+                        lookahead: float | None = None) -> np.ndarray:
+        """F_R centre of the farthest cell of `path` within `lookahead` (default
+        `escape_lookahead`) that `start` sees in a clear straight line on `cost` (else the
+        path's next cell)."""
+        lookahead = self.cfg.escape_lookahead if lookahead is None else lookahead
+        reach = path[:max(2, int(round(lookahead / grid.cfg.resolution)) + 1)]
         pick = reach[1]
         for cell in reach[:0:-2]:  # from the far end back: the first one in clear sight
             if segment_clear(cost, start, cell):
