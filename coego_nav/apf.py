@@ -157,6 +157,8 @@ class ApfPlanner:
                                              grid.cfg.human_half_width)))
         f_att = attraction(goal, cfg)
         mode = "apf"
+        if pair_side is not None and not math.isfinite(pair_side):
+            pair_side = None  # no usable place for the user: plan for the robot alone
         if pair_side is not None and self._escape is None:
             sub = self._pair_subgoal(grid, goal, now, float(pair_side), user_half_width)
             if sub is not None:

@@ -345,3 +345,5 @@ def test_a_gap_too_narrow_for_the_pair_leaves_the_robot_to_plan_for_itself():
     alone = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), now=0.0)
     pair = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=-0.3)
     assert pair.mode == "apf" and pair.force == alone.force
+    lost = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=math.nan)
+    assert lost.mode == "apf" and lost.force == alone.force  # no user place: the robot's plan
