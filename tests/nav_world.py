@@ -35,9 +35,10 @@ def clearance(pose, boxes) -> float:
 
 
 def drive(boxes, goal, cfg: NavConfig | None = None, start=(0.0, 0.0, 0.0), dt=0.05,
-          max_time=60.0):
+          max_time=60.0, pair_side: float | None = None):
     """Run the robot branch's costmap, APF and command logic until the goal is reached or
-    time runs out. Returns (reached, time, min clearance, trace of poses, planner)."""
+    time runs out (`pair_side`: plan for the pair, the user that far across the robot's
+    track). Returns (reached, time, min clearance, trace of poses, planner)."""
     branch = RobotBranch(cfg or NavConfig(), CameraMount(height=0.4))
     grid, planner = branch.costmap, branch.planner
     world = np.concatenate([box_points(*b) for b in boxes]) if boxes else np.zeros((0, 2))
@@ -51,7 +52,7 @@ def drive(boxes, goal, cfg: NavConfig | None = None, start=(0.0, 0.0, 0.0), dt=0
                           np.full(len(rel), 0.3)], 1)
         grid.update(local, t, dt)
         gx, gy = goal[0] - x, goal[1] - y
-        plan = planner.plan(grid, (c * gx + s * gy, -s * gx + c * gy), t)
+        plan = planner.plan(grid, (c * gx + s * gy, -s * gx + c * gy), t, pair_side)
         if plan.mode == "arrived":
             return True, t, min_clear, np.array(trace), planner
         cmd = branch.decide(plan, t, dt).twist

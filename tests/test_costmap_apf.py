@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from nav_world import drive
+from nav_world import clearance, drive
 
 from coego_nav.admittance import Admittance
 from coego_nav.apf import ApfPlanner, attraction, repulsion
@@ -347,3 +347,25 @@ def test_a_gap_too_narrow_for_the_pair_leaves_the_robot_to_plan_for_itself():
     assert pair.mode == "apf" and pair.force == alone.force
     lost = ApfPlanner(ApfConfig(), 0.35).plan(grid, (6.0, 0.0), 0.0, pair_side=math.nan)
     assert lost.mode == "apf" and lost.force == alone.force  # no user place: the robot's plan
+
+
+def test_planning_for_the_pair_keeps_the_users_track_clear_down_a_hallway():
+    """A 2.2 m hallway with a cabinet on each side in turn: planned for the robot alone, the
+    user's track (the robot's, 0.3 m to its right) passes within a shoulder of a cabinet;
+    planned for the pair, it keeps the user's half-width clear while the robot stays clear."""
+    hall = [((-1.0, 1.1), (12.0, 1.2)), ((-1.0, -1.2), (12.0, -1.1)),
+            ((2.5, -1.1), (3.0, -0.25)), ((6.0, 0.25), (6.5, 1.1))]  # cabinets: right, left
+    side, half = NavConfig().user.offset_y, NavConfig().user.half_width
+
+    def user_clearance(trace):
+        poses = [tuple(map(float, row[:3])) for row in trace]
+        return min(clearance((x - math.sin(yaw) * side, y + math.cos(yaw) * side), hall)
+                   for x, y, yaw in poses)
+
+    alone = drive(hall, (10.0, 0.0), max_time=40.0)
+    pair = drive(hall, (10.0, 0.0), max_time=40.0, pair_side=side)
+    assert alone[0] and pair[0]  # both reach the goal ...
+    assert pair[2] > NavConfig().costmap.inscribed_radius * 0.9  # ... the robot clear
+    assert user_clearance(alone[3]) < half  # the robot alone walks the user into a cabinet
+    assert user_clearance(pair[3]) > half  # the pair's plan does not
+    assert "pair" in {m for *_, m in pair[3]}
