@@ -71,3 +71,15 @@ def test_daemon_runs_and_status_reports_every_node(tmp_path, capsys):
     for line in ("dog: up", "human: up", "voice: up", "camera robot:", "camera phone:",
                  "arbiter on phone"):
         assert line in out, out
+    assert "no health file" not in out
+    for path in tmp_path.rglob("*human*.json"):  # the human node went down: said, not hidden
+        path.unlink()
+    assert main(["status", "--config", str(config)]) == 0
+    out = capsys.readouterr().out
+    assert "human: no health file" in out and "dog: up" in out and "human: up" not in out
+
+
+def test_status_refuses_a_negative_wait(tmp_path, capsys):
+    assert main(["status", "--config", str(daemon_toml(tmp_path)), "--wait", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--wait must be" in err and len(err.strip().splitlines()) == 1

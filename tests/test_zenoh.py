@@ -198,13 +198,12 @@ def test_human_brake_stops_the_robot(rig):
 
 
 def test_status_reads_every_node_over_the_bus(rig):
-    # 12 s for 1-s health reports: a status client that has just joined is slow to hear some
-    # peers on 2 busy cores (the human node's reports missed 4 s once in four full runs; with
-    # trials running beside the test, the voice node's missed 6 s in 1 of 3 runs, and 12 s
-    # held in 4 of 4)
+    # up to 20 s (it returns once every node has reported): a status client that has just
+    # joined is slow to hear some peers on 2 busy cores (with trials running beside the test,
+    # the voice node's 1-s reports missed 6 s in 1 of 3 runs; 12 s held in 4 of 4)
     env = {**os.environ, "COEGO_BUS_PASSWORD": PASSWORDS["voice"]}
     out = subprocess.run([sys.executable, "-m", "coego_voice.cli", "status", "--config",
-                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "12"],
+                          str(rig.folder / "voice" / "daemon.toml"), "--wait", "20"],
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     for line in ("dog: up", "human: up", "voice: up", "arbiter on phone", "camera robot:"):

@@ -177,9 +177,16 @@ def node_main(argv=None) -> int:
 def status_main(argv=None) -> int:
     """`coego status`: the latest health of each node (bus for Zenoh, else the health file)."""
     parser = _parser("coego status", "Print the latest health message of each node.")
-    parser.add_argument("--wait", type=float, default=2.5, help="seconds to listen on the bus")
+    parser.add_argument("--wait", type=float, default=10.0,
+                        help="longest to listen on the bus, in seconds; it returns as soon as "
+                             "every node (dog, human, voice) has reported (default 10: a client "
+                             "that has just joined can take several seconds to hear a busy peer)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
+    if not (math.isfinite(args.wait) and args.wait >= 0):
+        print(f"coego status: --wait must be a number of seconds >= 0, got {args.wait}",
+              file=sys.stderr)
+        return 2
     try:
         cfg = load_daemon_config(args.config)
         found = _health_from_bus(cfg, args.wait) if cfg.bus.type == "zenoh" else \
@@ -191,7 +198,14 @@ def status_main(argv=None) -> int:
         where = "on the bus" if cfg.bus.type == "zenoh" else f"in {cfg.health.file}"
         print(f"coego status: no health message {where}; is a node running?", file=sys.stderr)
         return 1
-    print(json.dumps(found, indent=1) if args.json else format_health(found))
+    if args.json:
+        print(json.dumps(found, indent=1))
+        return 0
+    print(format_health(found))
+    why = f"not heard within {args.wait:g} s" if cfg.bus.type == "zenoh" else "no health file"
+    for role in ROLES:
+        if role not in found:  # a node that is down, or one this deployment does not run
+            print(f"{role}: {why}")
     return 0
 
 
@@ -221,7 +235,9 @@ def _health_from_bus(cfg: DaemonConfig, wait: float) -> dict:
 
     try:
         bus.subscribe(Topics(cfg.bus.prefix).health("*"), on)
-        time.sleep(wait)
+        deadline = time.monotonic() + max(0.0, wait)
+        while not set(ROLES) <= set(found) and time.monotonic() < deadline:
+            time.sleep(0.1)
     finally:
         bus.close()
     return found
