@@ -151,23 +151,22 @@ class ApfPlanner:
             self.reset()
             return ApfPlan((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "arrived", dist)
         obstacles = grid.obstacle_points()
-        f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
         # the user's hazards push like the robot's own, at the user's width, kept apart
         f_human = tuple(map(float, repulsion(grid.human_points(), cfg,
                                              grid.cfg.human_half_width)))
         f_att = attraction(goal, cfg)
-        mode = "apf"
-        if pair_side is not None and not math.isfinite(pair_side):
-            pair_side = None  # no usable place for the user: plan for the robot alone
-        if pair_side is not None and self._escape is None:
+        sub = None
+        if pair_side is not None and math.isfinite(pair_side) and self._escape is None:
             sub = self._pair_subgoal(grid, goal, now, float(pair_side), user_half_width)
-            if sub is not None:
-                n = float(np.hypot(*sub))
-                f_att = sub / max(n, 1e-9) * float(np.hypot(*f_att))
-                f_rep = repulsion(obstacles, cfg, self.inscribed_radius, rho0=PAIR_RHO0)
-                mode = "pair"
-        else:
+        else:  # no pair to plan for (or no usable place for the user), or escaping
             self._pair_sub = None
+        if sub is None:
+            mode = "apf"
+            f_rep = repulsion(obstacles, cfg, self.inscribed_radius)
+        else:  # along the pair's path, at the goal's strength
+            mode = "pair"
+            f_att = sub / max(float(np.hypot(*sub)), 1e-9) * float(np.hypot(*f_att))
+            f_rep = repulsion(obstacles, cfg, self.inscribed_radius, rho0=PAIR_RHO0)
         total = f_att + f_rep
         if self._escape is None and self._stuck(total, f_att, dist, now):
             self._escape = (now, dist)
@@ -257,8 +256,7 @@ class ApfPlanner:
             return None if self._pair_sub[0] is None else _from_odometry(grid, self._pair_sub)
         cost = grid.pair_cost(side, user_half_width + PAIR_USER_MARGIN)
         start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
-        extra = np.where(grid.known, 0.0, UNSEEN_WEIGHT)
-        path = path_toward(cost, start, self._goal_cell(grid, goal), extra=extra)
+        path = path_toward(cost, start, self._goal_cell(grid, goal), extra=_unseen_weight(grid))
         dist = float(np.hypot(*goal))
         gain = dist - float(np.hypot(*(goal - _cell_centre(grid, path[-1]))))
         if gain < min(PAIR_MIN_GAIN, dist - self.cfg.goal_tolerance):
@@ -288,10 +286,7 @@ class ApfPlanner:
         subgoal is kept fixed in the odometry frame."""
         if self._sub is not None and now - self._sub[2] < REPLAN_S:
             return _from_odometry(grid, self._sub)
-        # what the camera has not seen may be a wall it has not seen: going there costs more
-        # than hugging a known obstacle, so a path leaves through the seen gap, not round
-        # the back of a wall whose near end is still out of view
-        extra = np.where(grid.known, 0.0, UNSEEN_WEIGHT)
+        extra = _unseen_weight(grid)
         if self._side:  # stay on the side chosen first, or a symmetric trap makes it dither
             across = goal[0] * grid.cell_y - goal[1] * grid.cell_x
             extra = extra + np.where(across * self._side < -grid.cfg.resolution, 2.0, 0.0)
@@ -305,6 +300,13 @@ class ApfPlanner:
             self._side = 1 if goal[0] * sub[1] - goal[1] * sub[0] >= 0 else -1
         self._sub = (*_to_odometry(grid, sub), now)
         return sub
+
+
+def _unseen_weight(grid: Costmap) -> np.ndarray:
+    """The searches' extra weight per cell: what the camera has not seen may be a wall it has
+    not seen, so going there costs more than hugging a known obstacle, and a path leaves
+    through the seen gap, not round the back of a wall whose near end is still out of view."""
+    return np.where(grid.known, 0.0, UNSEEN_WEIGHT)
 
 
 def _cell_centre(grid: Costmap, cell) -> np.ndarray:

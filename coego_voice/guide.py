@@ -99,8 +99,7 @@ class Guide:
             # another source drives (a brake, a sidestep): no progress is not a local minimum
             self.robot.planner.hold_progress()
         if self.plan_around_human_hazards:  # the planner plans for both bodies
-            self.robot.pair_side = self.formation.lateral_offset(
-                self.voice.config.nav.user.offset_y)
+            self.robot.pair_side = self._user_side()
         step = self.robot.process(frame, goal_xy, motion)
         self.arbiter.submit(step.command, self.clock())
         change = self.formation.update(self.clock(), dx, self.arbiter.selected == "phone")
@@ -121,8 +120,7 @@ class Guide:
                 self.arbiter.set_speed_cap(cap)
                 self.voice.on_arbiter(event)
         if self.plan_around_human_hazards and self._headings_aligned(walking_speed):
-            side = self.formation.lateral_offset(self.voice.config.nav.user.offset_y)
-            self.robot.add_human_points(result.overhead_xy, side)
+            self.robot.add_human_points(result.overhead_xy, self._user_side())
         # the phone keeps its brake and its evade in both conditions: leaving every evade to
         # the planner (which knows only what the phone reported while the pair walked straight)
         # walked the pair into cabinets (seeds 100-107: no trial completed, against 3); only
@@ -141,6 +139,11 @@ class Guide:
                                                result.hazard.side, result.hazard.band))
         self._phone_zone = result.zone
         return result
+
+    def _user_side(self) -> float:
+        """Where the user walks across the robot's track: the harness's offset side by side,
+        0 in single file."""
+        return self.formation.lateral_offset(self.voice.config.nav.user.offset_y)
 
     def _headings_aligned(self, walking_speed) -> bool:
         """The phone's points reach F_R assuming the user faces the robot's way. That holds

@@ -235,7 +235,7 @@ def _health_from_bus(cfg: DaemonConfig, wait: float) -> dict:
 
     try:
         bus.subscribe(Topics(cfg.bus.prefix).health("*"), on)
-        deadline = time.monotonic() + max(0.0, wait)
+        deadline = time.monotonic() + wait
         while not set(ROLES) <= set(found) and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:
