@@ -3,10 +3,12 @@
 Writes trials.csv / trials.json (one row per trial), summary.json and summary.md (mean +- std
 per condition, like the paper's table), a top-down PNG per trial and summary.png comparing
 the conditions. Seeds are reproducible: trial k of a run with --seed S uses seed S + k, the
-same hallway and user for every condition.
+same hallway and user for every condition. `--jobs N` spreads the trials over N processes (a
+trial keeps one core busy); the figures do not depend on it.
 
 Examples:
     coego sim --condition all --trials 10 --seed 0 --out coego_out/sim
+    coego sim --condition all --trials 50 --seed 100 --max-time 90 --jobs 2
     coego sim --condition robot_only,coego_fused --trials 3 --json
 """
 
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,7 +24,8 @@ from pathlib import Path
 from coego_nav.sim.scene import SceneError, load_scene
 from coego_voice.study.report import markdown_table, plot_summary, plot_trial, summarize, \
     write_results
-from coego_voice.study.trial import CONDITIONS, run_trial
+from coego_voice.study.batch import run_trials
+from coego_voice.study.trial import CONDITIONS
 
 
 def parse_conditions(text: str) -> list[str]:
@@ -47,19 +51,23 @@ def _progress(done: int, total: int, started: float, label: str) -> None:
 
 def run_study(conditions: list[str], trials: int, seed: int, out: Path | None,
               max_time: float, scene_path: Path | None = None, plots: bool = True,
-              progress: bool = True, voice_factory=None) -> tuple[list, dict]:
-    """Run every (condition, trial); returns (results, summary) and writes files to `out`."""
+              progress: bool = True, voice_factory=None, workers: int = 1
+              ) -> tuple[list, dict]:
+    """Run every (condition, trial), over `workers` processes; returns (results, summary)
+    and writes files to `out`."""
     base_scene = load_scene(scene_path) if scene_path else None
+    jobs = [(cond, seed + k) for k in range(trials) for cond in conditions]
     results = []
-    total, started = len(conditions) * trials, time.monotonic()
-    for k in range(trials):
-        for cond in conditions:
-            if progress:
-                _progress(len(results), total, started, f"{cond} seed {seed + k}")
-            results.append(run_trial(cond, seed + k, max_time=max_time, scene=base_scene,
-                                     voice_factory=voice_factory))
-            if out is not None and plots:
-                plot_trial(results[-1], out / "trials" / f"{cond}_seed{seed + k}.png")
+    total, started = len(jobs), time.monotonic()
+    if progress:
+        _progress(0, total, started, f"{jobs[0][0]} seed {jobs[0][1]}")
+    for result in run_trials(jobs, max_time, base_scene, workers,
+                             keep_trace=out is not None and plots, voice_factory=voice_factory):
+        results.append(result)
+        if progress:
+            _progress(len(results), total, started, f"{result.condition} seed {result.seed}")
+        if out is not None and plots:
+            plot_trial(result, out / "trials" / f"{result.condition}_seed{result.seed}.png")
     if progress:
         _progress(total, total, started, "done")
         sys.stderr.write("\n")
@@ -85,6 +93,9 @@ def main(argv=None) -> int:
                         help="a scene file (JSON or TOML) instead of the random hallway")
     parser.add_argument("--out", type=Path, default=Path("coego_out/sim"), help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help=f"worker processes sharing the trials (default 1; this machine "
+                             f"has {os.cpu_count() or 1} CPUs); the results do not change")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object keyed by condition")
     args = parser.parse_args(argv)
@@ -94,8 +105,11 @@ def main(argv=None) -> int:
             raise ValueError("--trials must be >= 1")
         if not 1.0 <= args.max_time <= 3600:
             raise ValueError("--max-time must be in [1, 3600] s")
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
         _, summary = run_study(conditions, args.trials, args.seed, args.out, args.max_time,
-                               args.scene, plots=not args.no_plots, progress=not args.json)
+                               args.scene, plots=not args.no_plots, progress=not args.json,
+                               workers=args.jobs)
     except (ValueError, SceneError) as exc:
         print(f"coego sim: {exc}", file=sys.stderr)
         return 2
