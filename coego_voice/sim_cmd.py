@@ -59,7 +59,7 @@ def run_study(conditions: list[str], trials: int, seed: int, out: Path | None,
     jobs = [(cond, seed + k) for k in range(trials) for cond in conditions]
     results = []
     total, started = len(jobs), time.monotonic()
-    if progress:
+    if progress and jobs:
         _progress(0, total, started, f"{jobs[0][0]} seed {jobs[0][1]}")
     for result in run_trials(jobs, max_time, base_scene, workers,
                              keep_trace=out is not None and plots, voice_factory=voice_factory):
