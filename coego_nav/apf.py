@@ -39,7 +39,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from coego_nav.config import ApfConfig
+from coego_nav.config import ApfConfig, UserConfig
 from coego_nav.costmap import Costmap
 from coego_nav.search import path_toward, segment_clear
 
@@ -134,12 +134,13 @@ class ApfPlanner:
         self._progress.clear()
 
     def plan(self, grid: Costmap, goal_xy, now: float, pair_side: float | None = None,
-             user_half_width: float = 0.33) -> ApfPlan:
+             user_half_width: float | None = None) -> ApfPlan:
         """Force for the robot at the origin of `grid`, toward `goal_xy` (F_R).
 
         With `pair_side` (the user's offset across the robot's track, m), the attraction
         points along a path searched for the pair, both bodies clear (`Costmap.pair_cost`),
-        at the goal's strength; where no such path exists, the field plans for the robot."""
+        at the goal's strength; where no such path exists, the field plans for the robot.
+        `user_half_width` defaults to the default user's (`UserConfig.half_width`)."""
         cfg = self.cfg
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)[:2]
         if goal.shape != (2,) or not np.isfinite(goal).all():
@@ -157,7 +158,8 @@ class ApfPlanner:
         f_att = attraction(goal, cfg)
         sub = None
         if pair_side is not None and math.isfinite(pair_side) and self._escape is None:
-            sub = self._pair_subgoal(grid, goal, now, float(pair_side), user_half_width)
+            half = UserConfig().half_width if user_half_width is None else user_half_width
+            sub = self._pair_subgoal(grid, goal, dist, now, float(pair_side), half)
         else:  # no pair to plan for (or no usable place for the user), or escaping
             self._pair_sub = None
         if sub is None:
@@ -247,8 +249,8 @@ class ApfPlanner:
                 limits.append(lo / comp)
         return min([dist] + limits)
 
-    def _pair_subgoal(self, grid: Costmap, goal: np.ndarray, now: float, side: float,
-                      user_half_width: float):
+    def _pair_subgoal(self, grid: Costmap, goal: np.ndarray, dist: float, now: float,
+                      side: float, user_half_width: float):
         """The farthest point within `PAIR_LOOKAHEAD` of a path that keeps both bodies
         clear, in clear sight of the pair; None where no path brings the goal nearer (a gap
         narrower than the pair). Searched every `REPLAN_S`, held in the odometry frame."""
@@ -257,7 +259,6 @@ class ApfPlanner:
         cost = grid.pair_cost(side, user_half_width + PAIR_USER_MARGIN)
         start = tuple(int(v) for v in grid.to_cell(0.0, 0.0))
         path = path_toward(cost, start, self._goal_cell(grid, goal), extra=_unseen_weight(grid))
-        dist = float(np.hypot(*goal))
         gain = dist - float(np.hypot(*(goal - _cell_centre(grid, path[-1]))))
         if gain < min(PAIR_MIN_GAIN, dist - self.cfg.goal_tolerance):
             self._pair_sub = (None, None, now)  # the pair cannot get nearer: no pair path

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from nav_world import clearance, drive
+from nav_world import box_points, clearance, drive
 
 from coego_nav.admittance import Admittance
 from coego_nav.apf import ApfPlanner, attraction, repulsion
@@ -300,12 +300,9 @@ def test_the_human_layer_sidesteps_the_robot_and_does_not_turn_it():
 
 
 def _walls(*boxes) -> np.ndarray:
-    """Obstacle points (F_R, 0.3 m high) filling axis-aligned boxes, every 2.5 cm."""
-    pts = []
-    for (x0, y0), (x1, y1) in boxes:
-        xs, ys = np.meshgrid(np.arange(x0, x1, 0.025), np.arange(y0, y1, 0.025))
-        pts.append(np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.3)], 1))
-    return np.concatenate(pts)
+    """Obstacle points (F_R, 0.3 m high) on the outlines of axis-aligned boxes."""
+    pts = np.concatenate([box_points(lo, hi) for lo, hi in boxes])
+    return np.column_stack([pts, np.full(len(pts), 0.3)])
 
 
 def test_the_pair_cost_keeps_the_user_clear_as_well_as_the_robot():
