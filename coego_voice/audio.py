@@ -1,14 +1,22 @@
-"""Audio out: one small interface, three sinks (sounddevice, WAV files, null), and panning.
+"""Audio out: one small interface, clocked sinks (WAV files, null) and panning.
 
-`sd.play` is non-blocking and stops what was playing, which gives barge-in for free. A machine
-with no audio device (headless) raises `PortAudioError`; `make_sink("auto")` then falls back to
-WAV files and says so once in the log.
+A sink plays one utterance at a time and mixes short cues (earcons) over it. `play` starts an
+utterance now; one still playing is faded out over `FADE_S` (barge-in) and reported cut.
+`events()` reports, thread-safely, what ended or was cut since the last call: the speech
+scheduler learns when speech really ended from the sink, never from a words-per-second guess.
+The clocked sinks (`NullSink`, `WavFileSink`) keep that timeline on the loop's injected clock,
+so simulated time, replays and tests see the same start / end / cut as a real speaker; the
+real speaker is `coego_voice.sounddevice_sink.SoundDeviceSink` (one PortAudio stream with a
+callback). A machine with no audio device makes `make_sink("auto")` write WAV files instead,
+said once in the log.
 
 Example:
-    >>> sink = NullSink()
-    >>> sink.play(Audio(np.zeros(2205, np.int16), 22050), label="test")
-    >>> sink.played[0][0]
-    'test'
+    >>> t = [0.0]
+    >>> sink = NullSink(clock=lambda: t[0])
+    >>> sink.play(Audio(np.zeros(2205, np.int16), 22050), token=1, label="test")
+    >>> t[0] = 0.2
+    >>> [(e.token, e.kind, e.t) for e in sink.events()]
+    [(1, 'ended', 0.1)]
 """
 
 from __future__ import annotations
@@ -16,8 +24,10 @@ from __future__ import annotations
 import logging
 import math
 import re
+import time
 import wave
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,93 +86,215 @@ def write_wav(path: str | Path, audio: Audio) -> None:
         w.writeframes(np.ascontiguousarray(audio.samples, dtype="<i2").tobytes())
 
 
+FADE_S = 0.02  # barge-in: the cut utterance fades out over this, so it does not click
+
+
+@dataclass(frozen=True)
+class PlaybackEvent:
+    """What a sink did with an utterance: `ended` (played to its end) or `cut` (faded out
+    by a barge-in or `stop`), at `t` on the sink's clock, after `played_s` of it."""
+
+    token: int
+    kind: str
+    t: float
+    played_s: float
+
+
+def fade_out(samples: np.ndarray, sample_rate: int, fade_s: float = FADE_S) -> np.ndarray:
+    """The first `fade_s` of `samples`, ramped linearly to silence (float32, same channels)."""
+    n = min(len(samples), max(1, int(round(fade_s * sample_rate))))
+    ramp = np.linspace(1.0, 0.0, n, dtype=np.float32)
+    part = samples[:n].astype(np.float32)
+    return part * (ramp[:, None] if part.ndim == 2 else ramp)
+
+
 class AudioSink:
-    """Where speech goes. `play` never blocks; `stop` cuts what is playing."""
+    """Where speech goes. Nothing here may block: a stalled device must not stall the loop
+    (the scheduler times out an utterance whose end never comes)."""
 
     name = "sink"
 
-    def play(self, audio: Audio, label: str = "") -> None:
+    def play(self, audio: Audio, token: int = 0, label: str = "") -> None:
+        """Start `audio` now; what is playing is faded out and reported `cut`."""
         raise NotImplementedError
 
+    def overlay(self, audio: Audio, label: str = "") -> None:
+        """Mix a short cue (an earcon) over whatever plays."""
+
     def stop(self) -> None:
-        """Stop the current sound (barge-in)."""
+        """Fade out the current utterance (reported `cut`)."""
+
+    def events(self) -> list[PlaybackEvent]:
+        """Ends and cuts since the last call, in order."""
+        return []
 
     def close(self) -> None:
-        """Release the device."""
+        """Release the device; write what must be written."""
 
 
-class NullSink(AudioSink):
+class ClockedSink(AudioSink):
+    """A sink that keeps the speaker's timeline on an injected clock: an utterance started at
+    t ends at t + its duration unless cut first. Subclasses say what is done with the audio."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic):
+        self.clock = clock
+        self._current: tuple[int, float, float] | None = None  # token, start, duration
+        self._events: list[PlaybackEvent] = []
+
+    def play(self, audio: Audio, token: int = 0, label: str = "") -> None:
+        now = self.clock()
+        self._settle(now)
+        self._cut(now)
+        self._current = (token, now, audio.duration_s)
+        self._started(audio, label, now)
+
+    def overlay(self, audio: Audio, label: str = "") -> None:
+        self._overlaid(audio, label, self.clock())
+
+    def stop(self) -> None:
+        now = self.clock()
+        self._settle(now)
+        self._cut(now)
+
+    def events(self) -> list[PlaybackEvent]:
+        self._settle(self.clock())
+        out, self._events = self._events, []
+        return out
+
+    @property
+    def busy(self) -> bool:
+        self._settle(self.clock())
+        return self._current is not None
+
+    def _settle(self, now: float) -> None:
+        if self._current is not None:
+            token, start, duration = self._current
+            if now >= start + duration:
+                self._events.append(PlaybackEvent(token, "ended", start + duration, duration))
+                self._current = None
+
+    def _cut(self, now: float) -> None:
+        if self._current is not None:
+            token, start, duration = self._current
+            played = min(duration, now - start + FADE_S)
+            self._events.append(PlaybackEvent(token, "cut", now, played))
+            self._current = None
+            self._was_cut(token, played)
+
+    def _started(self, audio: Audio, label: str, now: float) -> None:
+        """The audio of a new utterance, started at `now`."""
+
+    def _overlaid(self, audio: Audio, label: str, now: float) -> None:
+        """The audio of a cue mixed in at `now`."""
+
+    def _was_cut(self, token: int, played_s: float) -> None:
+        """The utterance `token` was cut after `played_s`."""
+
+
+class NullSink(ClockedSink):
     """Keeps the last `keep` things it was asked to play, for tests (bounded: a daemon may
-    run on it for hours)."""
+    run on it for hours); its timeline is real, on the injected clock."""
 
     name = "null"
 
-    def __init__(self, keep: int = 100):
+    def __init__(self, keep: int = 100, clock: Callable[[], float] = time.monotonic):
+        super().__init__(clock)
         self.played: deque[tuple[str, Audio]] = deque(maxlen=keep)
-        self.stops = 0
+        self.overlaid: deque[tuple[str, Audio]] = deque(maxlen=keep)
+        self.cuts = 0
 
-    def play(self, audio: Audio, label: str = "") -> None:
+    def _started(self, audio: Audio, label: str, now: float) -> None:
         self.played.append((label, audio))
 
-    def stop(self) -> None:
-        self.stops += 1
+    def _overlaid(self, audio: Audio, label: str, now: float) -> None:
+        self.overlaid.append((label, audio))
+
+    def _was_cut(self, token: int, played_s: float) -> None:
+        self.cuts += 1
 
 
-class WavFileSink(AudioSink):
-    """Writes each utterance to `<dir>/<n>_<label>.wav`: headless machines and replays."""
+TIMELINE_MAX_S = 900.0  # the heard timeline WAV is written for sessions up to this long
+
+
+class WavFileSink(ClockedSink):
+    """Writes each utterance to `<dir>/<n>_<label>.wav` (headless machines, replays, the
+    demo), and on `close` `timeline.wav`: what a listener heard, on the clock, cuts faded
+    and earcons mixed in (sessions up to `TIMELINE_MAX_S`)."""
 
     name = "wav"
 
-    def __init__(self, directory: str | Path):
+    def __init__(self, directory: str | Path, clock: Callable[[], float] = time.monotonic):
+        super().__init__(clock)
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.count = 0
         self.files: deque[Path] = deque(maxlen=100)  # the latest, not every file ever written
+        self._heard: list[list] = []  # [start, audio, played_s or None], bounded by the clock
+        self._t0: float | None = None
 
-    def play(self, audio: Audio, label: str = "") -> None:
+    def _started(self, audio: Audio, label: str, now: float) -> None:
         self.count += 1
         slug = re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")[:40] or "speech"
         path = self.directory / f"{self.count:04d}_{slug}.wav"
         write_wav(path, audio)
         self.files.append(path)
+        self._keep(now, audio, None)
 
+    def _overlaid(self, audio: Audio, label: str, now: float) -> None:
+        self._keep(now, audio, audio.duration_s)
 
-class SoundDeviceSink(AudioSink):
-    """Plays through PortAudio via sounddevice, non-blocking and interruptible."""
+    def _was_cut(self, token: int, played_s: float) -> None:
+        for item in reversed(self._heard):
+            if item[2] is None:
+                item[2] = played_s
+                break
 
-    name = "sounddevice"
-
-    def __init__(self):
-        try:
-            import sounddevice as sd
-        except (ImportError, OSError) as exc:  # OSError: libportaudio2 missing
-            raise AudioUnavailable(f"sounddevice unavailable: {exc}") from exc
-        try:
-            sd.query_devices(kind="output")
-        except Exception as exc:  # PortAudioError, ValueError: no output device
-            raise AudioUnavailable(f"no audio output device: {exc}") from exc
-        self._sd = sd
-
-    def play(self, audio: Audio, label: str = "") -> None:
-        self._sd.play(audio.samples, audio.sample_rate)  # stops what was playing
-
-    def stop(self) -> None:
-        self._sd.stop()
+    def _keep(self, now: float, audio: Audio, played: float | None) -> None:
+        self._t0 = now if self._t0 is None else self._t0
+        if now - self._t0 <= TIMELINE_MAX_S:
+            self._heard.append([now, audio, played])
 
     def close(self) -> None:
-        self._sd.stop()
+        if self._heard:
+            write_wav(self.directory / "timeline.wav", render_timeline(self._heard, self._t0))
+            self._heard = []
 
 
-def make_sink(kind: str, wav_dir: str | Path) -> AudioSink:
-    """Build the configured sink; `auto` falls back to WAV files, logged once."""
+def render_timeline(heard: list[list], t0: float, sample_rate: int = 22050) -> Audio:
+    """Mix (start, audio, played_s) items into one stereo track from `t0`: a cut item is its
+    first `played_s` with the last `FADE_S` faded out."""
+    end = max(s + (p if p is not None else a.duration_s) for s, a, p in heard) - t0
+    out = np.zeros((int(end * sample_rate) + 1, 2), np.float32)
+    for start, audio, played in heard:
+        x = audio.samples.astype(np.float32)
+        x = np.repeat(x[:, None], 2, axis=1) if x.ndim == 1 else x
+        if audio.sample_rate != sample_rate:  # nearest-sample resampling: a timeline to hear
+            idx = np.arange(int(len(x) * sample_rate / audio.sample_rate))
+            x = x[np.minimum(idx * audio.sample_rate // sample_rate, len(x) - 1)]
+        if played is not None and played < len(x) / sample_rate:
+            n = int(played * sample_rate)
+            k = max(0, n - int(FADE_S * sample_rate))
+            x = np.concatenate([x[:k], fade_out(x[k:], sample_rate)])
+        i = int(round((start - t0) * sample_rate))
+        seg = x[: max(0, len(out) - i)]
+        out[i:i + len(seg)] += seg
+    return Audio(np.clip(out, -32768, 32767).astype(np.int16), sample_rate)
+
+
+def make_sink(kind: str, wav_dir: str | Path,
+              clock: Callable[[], float] = time.monotonic) -> AudioSink:
+    """Build the configured sink; `auto` falls back to WAV files, logged once. The clocked
+    sinks keep their timeline on `clock` (the loop's)."""
     if kind == "null":
-        return NullSink(keep=0)  # a daemon told to be silent keeps nothing
+        return NullSink(keep=0, clock=clock)  # a daemon told to be silent keeps nothing
     if kind == "wav":
-        return WavFileSink(wav_dir)
+        return WavFileSink(wav_dir, clock=clock)
+    from coego_voice.sounddevice_sink import SoundDeviceSink
+
     try:
         return SoundDeviceSink()
     except AudioUnavailable as exc:
         if kind == "sounddevice":
             raise
         log.warning("%s; writing speech to WAV files in %s instead", exc, wav_dir)
-        return WavFileSink(wav_dir)
+        return WavFileSink(wav_dir, clock=clock)

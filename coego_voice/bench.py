@@ -19,6 +19,14 @@
   starts (a start-up cost, paid once by `coego sim` for all its trials).
 - `zenoh_override_ms_p50`, `_p99`: a phone command published over Zenoh on loopback -> the
   dog node's arbiter output handed to the robot (the node's loop wakes on an override).
+- `scheduler_us`: one cue submitted to the speech scheduler with a description playing and
+  cues queued: the enqueue and the dispatch decision (median, microseconds).
+- `earcon_ready_ms`: an override from the arbiter into the voice loop -> its earcon handed to
+  the sink (median; the narrator's decision and the log line included).
+- `bargein_ms`: an urgent cue submitted (the arbiter's override) while a description plays
+  -> the first sample of the cue in the output stream (median of 10), through the
+  sounddevice sink's callback stream: the real default device where there is one, else
+  `PacedStream`, which pulls 256-frame blocks at real time (`bargein_device` says which).
 
 Example:
     coego bench --json
@@ -39,7 +47,8 @@ from coego_nav.raycast import K_D435, render, to_z16
 
 TARGETS = {"sentinel_ms": 0.3, "sentinel_vs_roi_copy": 4.0, "urgent_audio_ms": 30.0,
            "fresh_tts_ms": 100.0, "robot_branch_ms": 4.0, "human_branch_ms": 0.5,
-           "arbiter_us": 20.0, "sim_realtime_factor": 3.0, "zenoh_override_ms_p50": 2.0}
+           "arbiter_us": 20.0, "sim_realtime_factor": 3.0, "zenoh_override_ms_p50": 2.0,
+           "scheduler_us": 50.0, "bargein_ms": 30.0, "earcon_ready_ms": 5.0}
 AT_LEAST = {"sim_realtime_factor"}  # figures whose target is a floor, not a ceiling
 
 
@@ -78,7 +87,8 @@ def bench_speech(tts_kind: str = "pyttsx3", repeat: int = 10) -> dict:
     from coego_voice.vlm.base import GeometricDescriber
 
     synth = make_synthesizer(tts_kind)
-    config = load_config(None, {"narration": {"verbosity": "terse"}})
+    # a box at leg height: its close-range cue is spoken at `detailed` (the cached path)
+    config = load_config(None, {"narration": {"verbosity": "detailed"}})
     mount = config.mount.to_mount()
     near = to_z16(render(K_D435, mount, [((0.45, -0.2, 0.0), (0.8, 0.2, 0.8))]))
     urgent = []
@@ -99,6 +109,107 @@ def bench_speech(tts_kind: str = "pyttsx3", repeat: int = 10) -> dict:
         fresh.append((time.perf_counter() - t0) * 1e3)
     synth.close()
     return {"urgent_audio_ms": statistics.median(urgent), "fresh_tts_ms": statistics.median(fresh)}
+
+
+def bench_narration(repeat: int = 2000) -> dict:
+    """The scheduler's decision, an earcon's way to the sink, and a barge-in in the stream."""
+    import numpy as np
+
+    from coego_voice.audio import Audio, NullSink
+    from coego_voice.config import load_config
+    from coego_voice.loop import VoiceLoop
+    from coego_voice.messages import ArbiterEvent, ArbiterEventKind, Priority, Utterance
+    from coego_voice.scheduler import SpeechScheduler
+
+    second = Audio(np.zeros(22050, np.int16), 22050)
+    scheduler = SpeechScheduler(clock=lambda: 0.0)
+    scheduler.submit(Utterance(0.0, "Chair, one metre ahead.", Priority.DESCRIPTION), second)
+    cues = [Utterance(0.0, f"Cue {k}.", Priority(1 + k % 3), key=f"k{k % 4}", ttl_s=1e9)
+            for k in range(8)]
+    times = []
+    for i in range(repeat):
+        cue = cues[i % len(cues)]
+        t0 = time.perf_counter()
+        scheduler.submit(cue, second)
+        times.append(time.perf_counter() - t0)
+        if scheduler.playing is not None and scheduler.playing.utterance.priority > 1:
+            scheduler.playback([])  # keep a description playing and a short queue
+            scheduler.playing = None
+            scheduler.submit(Utterance(0.0, "Chair ahead.", Priority.DESCRIPTION), second)
+    out = {"scheduler_us": statistics.median(times) * 1e6}
+    t = [0.0]
+    loop = VoiceLoop.for_tests(clock=lambda: t[0], sink=NullSink(clock=lambda: t[0]))
+    ready = []
+    for i in range(200):
+        loop.records.clear()
+        t[0] += 3.0  # each override a new one, past the earcon's repeat window
+        event = ArbiterEvent(t[0], ArbiterEventKind.OVERRIDE_STARTED, i % 2 == 0, "bench",
+                             "left", "legs")  # felt: an earcon, no words
+        t0 = time.perf_counter()
+        loop.on_arbiter(event)
+        ready.append((time.perf_counter() - t0) * 1e3)
+        assert loop.counters["earcons"] == i + 1, "the override gave no earcon"
+        loop.on_arbiter(ArbiterEvent(t[0], ArbiterEventKind.OVERRIDE_ENDED))
+    loop.close()
+    out["earcon_ready_ms"] = statistics.median(ready)
+    out.update(bench_bargein())
+    return out
+
+
+def bench_bargein(trials: int = 10) -> dict:
+    """An urgent cue cutting a description, timed to its first sample in the stream."""
+    from coego_nav.raycast import K_D435, render, to_z16
+    from coego_voice.audio import AudioUnavailable
+    from coego_voice.config import load_config
+    from coego_voice.loop import VoiceLoop
+    from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+    from coego_voice.sounddevice_sink import PacedStream, SoundDeviceSink
+
+    try:
+        sink, device = SoundDeviceSink(), "default"
+    except AudioUnavailable:
+        sink, device = SoundDeviceSink(stream_factory=PacedStream), "paced"
+    first: dict[int, float] = {}
+    sink.on_block = lambda tokens, _t: first.update(
+        {tok: time.perf_counter() for tok in tokens if tok not in first})
+    config = load_config(None, {"narration": {"verbosity": "detailed"}})
+    near = to_z16(render(K_D435, config.mount.to_mount(), [((0.9, -0.2, 0.0), (1.3, 0.2, 0.8))]))
+    loop = VoiceLoop.for_tests(config, sink=sink)
+    latencies = []
+    try:
+        for i in range(trials):
+            loop.end_scene(time.monotonic())
+            loop.narrator.update_settings(cooldown_s=0.0, verbosity="detailed",
+                                          max_words_per_minute=1000)
+            for _ in range(config.sentinel.debounce_frames + 1):
+                loop.step_array(near, K_D435, time.monotonic())
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and not loop.scheduler.busy:  # after the gap
+                time.sleep(0.01)
+                loop.poll()
+            time.sleep(0.1)  # the description plays
+            assert loop.scheduler.playing is not None, "no description playing to barge in on"
+            loop.narrator.update_settings(verbosity="normal")  # the product's default cue
+            start = len(loop.records)
+            t0 = time.perf_counter()
+            loop.on_arbiter(ArbiterEvent(time.monotonic(), ArbiterEventKind.OVERRIDE_STARTED,
+                                         True, "bench", ("left", "right")[i % 2], "head"))
+            (urgent,) = [r for r in loop.records[start:] if r["event"] == "speak"]
+            deadline = time.perf_counter() + 1.0
+            while urgent["token"] not in first and time.perf_counter() < deadline:
+                time.sleep(0.001)
+            if urgent["token"] in first:
+                latencies.append((first[urgent["token"]] - t0) * 1e3)
+            loop.on_arbiter(ArbiterEvent(time.monotonic(), ArbiterEventKind.OVERRIDE_ENDED))
+            deadline = time.monotonic() + 5.0
+            while loop.scheduler.busy and time.monotonic() < deadline:  # the cue ends
+                time.sleep(0.02)
+                loop.poll()
+    finally:
+        loop.close()
+    if len(latencies) < trials // 2:
+        raise RuntimeError(f"barge-in bench: only {len(latencies)} of {trials} cues sounded")
+    return {"bargein_ms": statistics.median(latencies), "bargein_device": device}
 
 
 def bench_nav(repeat: int = 300) -> dict:
@@ -250,14 +361,18 @@ def _median_ms(fn, repeat: int) -> float:
     return statistics.median(times) * 1e3
 
 
-UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us", "sim_realtime_factor": "x"}
+UNITS = {"sentinel_vs_roi_copy": "x", "arbiter_us": "us", "sim_realtime_factor": "x",
+         "scheduler_us": "us"}
 
 
 def run(tts_kind: str = "pyttsx3") -> dict:
-    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind), **bench_sim(),
-               **bench_zenoh()}
+    figures = {**bench_sentinel(), **bench_nav(), **bench_speech(tts_kind),
+               **bench_narration(), **bench_sim(), **bench_zenoh()}
     out = {}
     for name, value in figures.items():
+        if isinstance(value, str):  # a label, e.g. which device a figure was measured on
+            out[name] = {"value": value}
+            continue
         entry = {"value": round(value, 4), "unit": UNITS.get(name, "ms")}
         if name in TARGETS:
             entry["target"] = TARGETS[name]
@@ -281,6 +396,9 @@ def main(argv=None) -> int:
         print(json.dumps(figures))
         return 0
     for name, f in figures.items():
+        if isinstance(f["value"], str):
+            print(f"{name:22s} {f['value']:>10s}")
+            continue
         sign = ">=" if name in AT_LEAST else "<="
         target = f" (target {sign} {f['target']}: {'ok' if f['ok'] else 'MISSED'})" \
             if "target" in f else ""

@@ -106,29 +106,41 @@ class SentinelConfig:
                  "must be in [0, 1)")
 
 
+VERBOSITIES = ("quiet", "normal", "detailed")
+
+
 @dataclass
 class NarrationSettings:
     """Narration policy knobs that may change while running."""
 
-    cooldown_s: float = 8.0
+    # the same thing is not said again within this (Microsoft Soundscape: 60 s per callout)
+    cooldown_s: float = 60.0
     closer_factor: float = 0.6  # repeat inside the cooldown if now nearer than this x before
-    max_words_per_minute: float = 90.0
+    # descriptions, at most: with the safety cues, under the 45 words a minute a walker
+    # can follow while listening to the street
+    max_words_per_minute: float = 30.0
     description_deadline_s: float = 2.5
     color_tolerance_s: float = 0.1
     blind_cooldown_s: float = 15.0
     speak_clear: bool = False
-    verbosity: str = "normal"  # "terse" (urgent only) | "normal"
+    # quiet: earcons, speech for hazards at body height and faults (and the formation);
+    # normal: and what an obstacle is; detailed: and the robot's stops and sidesteps spoken
+    verbosity: str = "normal"
+    gap_s: float = 0.25  # silence between two cues (safety cues do not wait for it)
+    resume_fraction: float = 0.8  # "resume" once the robot walks at this x its command
 
     def __post_init__(self) -> None:
         for name in ("cooldown_s", "description_deadline_s", "color_tolerance_s",
-                     "blind_cooldown_s"):
+                     "blind_cooldown_s", "gap_s"):
             value = getattr(self, name)
             _require(_finite(value) and value >= 0, f"narration.{name}",
                      f"must be >= 0 s, got {value}")
         _require(0.0 < self.closer_factor <= 1.0, "narration.closer_factor", "must be in (0, 1]")
         _require(self.max_words_per_minute > 0, "narration.max_words_per_minute", "must be > 0")
-        _require(self.verbosity in ("terse", "normal"), "narration.verbosity",
-                 f"must be 'terse' or 'normal', got {self.verbosity!r}")
+        _require(self.verbosity in VERBOSITIES, "narration.verbosity",
+                 f"must be one of {', '.join(VERBOSITIES)}, got {self.verbosity!r}")
+        _require(_finite(self.resume_fraction) and 0.0 < self.resume_fraction <= 1.0,
+                 "narration.resume_fraction", f"must be in (0, 1], got {self.resume_fraction}")
 
 
 @dataclass

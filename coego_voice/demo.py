@@ -18,6 +18,7 @@ import logging
 import sys
 from pathlib import Path
 
+from coego_voice.config import NarrationSettings
 from coego_voice.replay import add_loop_arguments, run_and_report
 
 BUNDLED = Path(__file__).parent / "data" / "realsense_floor"
@@ -40,12 +41,16 @@ def _voice_factory(args, out: Path):
             synth = make_synthesizer("fake")
         for old in (out / "audio").glob("*.wav"):
             old.unlink()
-        return VoiceLoop(config, describer, synth, make_sink("wav", out / "audio"), clock=clock,
-                         sync_describe=True)
+        if args.verbosity:
+            config.narration = NarrationSettings(**{**config.narration.__dict__,
+                                                    "verbosity": args.verbosity})
+        return VoiceLoop(config, describer, synth, make_sink("wav", out / "audio", clock),
+                         clock=clock, sync_describe=True)
     return make
 
 
 def run_sim_demo(args) -> int:
+    from coego_voice.study.narration import format_timeline
     from coego_voice.study.report import plot_trial
     from coego_voice.study.trial import run_trial
 
@@ -55,8 +60,8 @@ def run_sim_demo(args) -> int:
     result = run_trial("coego_fused", args.seed, max_time=args.max_time,
                        voice_factory=_voice_factory(args, out))
     plot = plot_trial(result, out / "trial.png")
-    for t, x, y, text in result.spoken:
-        print(f"  t={t:5.1f} s  robot at ({x:4.1f}, {y:+4.1f})  \"{text}\"")
+    print("What the user heard (earcons and speech; what was cut or dropped, and why):")
+    print(format_timeline(result.timeline))
     r = result
     status = "reached the goal" if r.completed else \
         f"did NOT reach the goal within {args.max_time:.0f} s"
@@ -64,6 +69,9 @@ def run_sim_demo(args) -> int:
           f"{r.stopped_s:.1f} s); user collisions {r.user_collisions} (head "
           f"{r.head_collisions}), robot collisions {r.robot_collisions}; overrides "
           f"{r.overrides}; {r.messages} messages, {r.words} words")
+    print(f"narration: speech {100 * r.airtime_fraction:.0f}% of the time, "
+          f"{r.speech_words_per_min:.0f} words a minute, {r.earcon_count} earcons; "
+          f"{r.safety_cues_cut} safety cues cut, {r.contradictions} contradictions")
     print(f"plot: {plot}")
     return 0
 

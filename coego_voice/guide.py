@@ -26,7 +26,7 @@ from collections.abc import Callable
 from coego_nav.arbiter import Arbiter, ArbiterOutput
 from coego_nav.depth import DepthFrame
 from coego_nav.formation import Formation
-from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange
+from coego_nav.messages import ChangeReason, CoverageEvent, SourceChange, Twist
 from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
 from coego_nav.safety import CommandGuard
@@ -52,8 +52,9 @@ def to_arbiter_event(change: SourceChange, inputs) -> ArbiterEvent | None:
     if change.previous == "estop":
         return ArbiterEvent(change.stamp, ArbiterEventKind.ESTOP_RELEASED, False, reason)
     if change.reason is ChangeReason.OVERRIDE:
+        point = change.hazard.point_user if change.hazard is not None else None
         return ArbiterEvent(change.stamp, ArbiterEventKind.OVERRIDE_STARTED, change.braking,
-                            reason, side, band)
+                            reason, side, band, point)
     if change.reason is ChangeReason.STALE and change.selected == "stop":
         return ArbiterEvent(change.stamp, ArbiterEventKind.STALE_STOP, True, reason)
     if change.selected in inputs and change.reason in (ChangeReason.RECOVERED,
@@ -80,6 +81,7 @@ class Guide:
         self.guarded = 0  # ticks whose command the collision guard cut down
         self._motion: deque[tuple[float, float, float]] = deque(maxlen=90)  # (t, dx, dyaw)
         self.formation = Formation(cfg.nav.formation)
+        self._commanded = Twist()  # the last command that went out
 
     @classmethod
     def for_tests(cls, **kwargs) -> Guide:
@@ -94,7 +96,11 @@ class Guide:
         """A robot depth frame: narration first (the fast, cheap path), then v_APF."""
         self.voice.step(frame)
         dx, dyaw = (float(motion[0]), float(motion[2])) if len(motion) > 2 else (0.0, 0.0)
-        self._motion.append((self.clock(), dx, dyaw))
+        now = self.clock()
+        if self._motion and now > self._motion[-1][0]:  # a pending "resume" waits for speed
+            speed = math.hypot(dx, float(motion[1])) / (now - self._motion[-1][0])
+            self.voice.on_motion(speed, math.hypot(self._commanded.vx, self._commanded.vy))
+        self._motion.append((now, dx, dyaw))
         if self.arbiter.selected != "apf":
             # another source drives (a brake, a sidestep): no progress is not a local minimum
             self.robot.planner.hold_progress()
@@ -134,9 +140,10 @@ class Guide:
             # hazard hovering at the stop distance flips the zone frame by frame, and saying
             # each flip would drown the user, so at most one such change per ZONE_SAY_S
             self._zone_said_at = now
-            self.voice.on_arbiter(ArbiterEvent(now, ArbiterEventKind.OVERRIDE_STARTED,
+            self.voice.on_arbiter(ArbiterEvent(now, ArbiterEventKind.ZONE_CHANGED,
                                                result.command.braking, result.command.reason,
-                                               result.hazard.side, result.hazard.band))
+                                               result.hazard.side, result.hazard.band,
+                                               result.hazard.point_user))
         self._phone_zone = result.zone
         return result
 
@@ -167,6 +174,7 @@ class Guide:
         if safe != out.twist:
             self.guarded += 1
             out = ArbiterOutput(out.stamp, safe, out.selected, out.braking, out.events)
+        self._commanded = out.twist
         for change in out.events:
             self.voice.record(change.stamp, "source_change", **change.to_json())
             event = to_arbiter_event(change, self.arbiter.cfg.inputs)

@@ -1,5 +1,11 @@
-"""The voice loop: depth frame -> sentinel -> narrator -> describer / speech, with every
-decision written as a JSON-able record.
+"""The voice loop: depth frame -> sentinel -> narrator -> describer / speech scheduler ->
+one audio sink, with every decision written as a JSON-able record.
+
+Speech goes through the scheduler (priority queue, time to live, barge-in only by the more
+urgent); earcons are mixed over it at once. What the sink reports (an utterance ended, or
+was cut) goes back to the scheduler on every `poll`, so the records hold the timeline a
+listener heard: `speak` (started), `speech_end` (how: ended, cut or stalled; `played_s`),
+`speech_dropped` (never started, and why) and `earcon`.
 
 One thread owns the loop (`step`, `poll`, `on_arbiter`); the describer runs on a single
 worker thread, so at most one request is in flight and a hung model cannot stall the loop:
@@ -20,7 +26,7 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 
-import numpy as np  # noqa: F401 - used by the docstring example
+import numpy as np
 
 from coego_nav.depth import ColorFrame, DepthFrame, DepthFrameError
 from coego_nav.geometry import Intrinsics
@@ -28,12 +34,15 @@ from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_nav.raycast import K_D435  # noqa: F401 - used by the docstring example
 from coego_voice.audio import Audio, AudioSink, NullSink, WavFileSink, pan
 from coego_voice.config import VoiceConfig
+from coego_voice.earcons import make_earcons
 from coego_voice.messages import (
-    BlindEvent, ClearEvent, Description, HazardEvent, SightRestoredEvent, height_band,
+    BlindEvent, ClearEvent, Description, HazardEvent, MotionEvent, SightRestoredEvent,
+    Utterance, height_band,
 )
 from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
 from coego_voice.phrasing import urgent_cache_keys
 from coego_voice.prompts import Prompt, load_prompt
+from coego_voice.scheduler import Dropped, Ended, SpeechScheduler, Start
 from coego_voice.sentinel import Sentinel
 from coego_voice.tts import FakeSynthesizer, Synthesizer, TTSError
 from coego_voice.vlm.base import Describer, GeometricDescriber
@@ -58,13 +67,18 @@ class VoiceLoop:
         self.sink = sink
         self.prompt = prompt or load_prompt(config.vlm.prompt)
         self.sync_describe = sync_describe
+        self.scheduler = SpeechScheduler(clock, self.narrator.still_holds,
+                                         gap_s=config.narration.gap_s)
+        self.earcons = make_earcons()
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="coego-vlm")
         self._job: tuple[Future, RequestDescription, float] | None = None
         self._colors: deque[ColorFrame] = deque(maxlen=30)
         self._bad_frames = 0
         self.records: list[dict] = []
         self.counters = {"frames": 0, "bad_frames": 0, "spoken": 0, "dropped": 0,
-                         "tts_failures": 0, "describer_failures": 0, "words": 0}
+                         "tts_failures": 0, "describer_failures": 0, "words": 0,
+                         "earcons": 0, "speech_cut": 0, "speech_dropped": 0,
+                         "sink_failures": 0}
         self.cache: dict[str, Audio] = {}
         self._build_cache()
 
@@ -73,10 +87,12 @@ class VoiceLoop:
         """Fakes everywhere: geometric describer, tone synthesizer, null sink."""
         from coego_voice.config import load_config
 
+        config = config or load_config(None)
         kwargs.setdefault("describer", GeometricDescriber())
-        kwargs.setdefault("synthesizer", FakeSynthesizer())
-        kwargs.setdefault("sink", NullSink())
-        return cls(config or load_config(None), **kwargs)
+        kwargs.setdefault("synthesizer", FakeSynthesizer(rate_wpm=config.audio.voice_rate_wpm))
+        if "sink" not in kwargs:
+            kwargs["sink"] = NullSink(clock=kwargs.get("clock") or time.monotonic)
+        return cls(config, **kwargs)
 
     def _build_cache(self) -> None:
         """Synthesize every urgent cue at start-up so the fast path is a lookup."""
@@ -140,7 +156,15 @@ class VoiceLoop:
         else:
             self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking,
                          reason=event.reason, side=event.side, band=event.band)
-        self._act(self.narrator.handle(event), time.perf_counter())
+        t0 = time.perf_counter()  # event in -> cue ready, the narrator's decision included
+        self._act(self.narrator.handle(event), t0)
+        return self.records[start:]
+
+    def on_motion(self, speed: float, commanded: float) -> list[dict]:
+        """The robot's measured and commanded speed (a pending "resume" waits for them)."""
+        start = len(self.records)
+        self._act(self.narrator.handle(MotionEvent(self.clock(), speed, commanded)),
+                  time.perf_counter())
         return self.records[start:]
 
     def record(self, stamp, event: str, **fields) -> None:
@@ -161,11 +185,29 @@ class VoiceLoop:
                 self.counters["describer_failures"] += 1
                 self._fallback(request, f"describer overran its {timeout:.1f} s timeout")
         self._act(self.narrator.tick(), time.perf_counter())
+        try:
+            events = self.sink.events()
+        except Exception as exc:  # a broken device must not take the loop down
+            events = []
+            self._sink_failed(exc)
+        self._carry_out(self.scheduler.playback(events))
 
-    def close(self) -> None:
+    def close(self) -> list[dict]:
+        """Stop the describer, the sink and the synthesizer; returns the records of what
+        was still playing (heard up to now)."""
+        start = len(self.records)
         self._pool.shutdown(wait=False, cancel_futures=True)
-        self.sink.close()
+        for cue in ([self.scheduler.playing] if self.scheduler.playing else []):
+            now = self.clock()  # what was still playing at the end was heard that far
+            self._record(now, "speech_end", token=cue.token, text=cue.utterance.text,
+                         how="unfinished", played_s=round(now - (cue.started or now), 3),
+                         priority=cue.utterance.priority.name.lower())
+        try:
+            self.sink.close()
+        except Exception as exc:
+            log.error("audio sink failed to close: %s", exc)
         self.synth.close()
+        return self.records[start:]
 
     # -- actions ------------------------------------------------------------------------------
     def _act(self, actions, t0: float) -> None:
@@ -180,36 +222,85 @@ class VoiceLoop:
                              hazard_id=action.hazard_id)
 
     def _speak(self, action: Speak, t0: float) -> None:
+        """Audio for the cue (an earcon, the cache or fresh TTS), then to the sink (earcons)
+        or the scheduler (speech)."""
         u = action.utterance
+        if u.earcon:
+            self._earcon(u, t0)
+            return
         audio = self.cache.get(u.cache_key) if u.cache_key else None
         cached = audio is not None
-        error = ""
-        if audio is None:
+        if audio is None and u.text.strip() and len(u.text) <= 200:
             try:
                 audio = self.synth.synthesize(u.text)
             except TTSError as exc:
-                error = str(exc)
                 self.counters["tts_failures"] += 1
                 log.error("TTS failed for %r: %s", u.text, exc)
+                self._record(u.stamp, "speech_dropped", text=u.text, reason=f"TTS failed: {exc}",
+                             priority=u.priority.name.lower(), error=str(exc))
+                self.counters["speech_dropped"] += 1
+                return
         if audio is not None and self.config.audio.pan_by_bearing and u.bearing_deg is not None:
             audio = pan(audio, u.bearing_deg)
-        ready_ms = (time.perf_counter() - t0) * 1e3
-        if audio is not None:
-            try:
-                if action.interrupt:
-                    self.sink.stop()
-                self.sink.play(audio, label=u.text)
-            except Exception as exc:  # a broken device must not take the loop down
-                error = f"audio sink failed: {exc}"
-                log.error("%s; writing speech to WAV files instead", error)
-                self.sink = WavFileSink(self.config.audio.wav_dir)
-                self.sink.play(audio, label=u.text)
-        self.counters["spoken"] += 1
-        self.counters["words"] += u.words
-        self._record(u.stamp, "speak", text=u.text, priority=u.priority.name.lower(),
-                     interrupt=action.interrupt, cached=cached, hazard_id=u.hazard_id,
-                     reason=u.reason, audio_ready_ms=round(ready_ms, 3), error=error,
-                     duration_s=None if audio is None else round(audio.duration_s, 2))
+        u.meta.update(cached=cached, audio_ready_ms=round((time.perf_counter() - t0) * 1e3, 3))
+        self._carry_out(self.scheduler.submit(u, audio if audio is not None else _SILENCE))
+
+    def _earcon(self, u: Utterance, t0: float) -> None:
+        audio = self.earcons.get(u.earcon or "")
+        if audio is None:
+            log.error("no earcon named %r", u.earcon)
+            return
+        try:
+            self.sink.overlay(audio, label=u.text)
+        except Exception as exc:
+            self._sink_failed(exc)
+            self.sink.overlay(audio, label=u.text)
+        self.counters["earcons"] += 1
+        self._record(self.clock(), "earcon", name=u.earcon, about=u.about, action=u.action,
+                     band=u.band, side=u.side, duration_s=round(audio.duration_s, 3),
+                     ready_ms=round((time.perf_counter() - t0) * 1e3, 3), reason=u.reason,
+                     **_points(u))
+
+    def _carry_out(self, decisions) -> None:
+        """Do what the scheduler decided, and write it down."""
+        for d in decisions:
+            u = d.cue.utterance
+            if isinstance(d, Start):
+                try:
+                    self.sink.play(d.cue.audio, token=d.cue.token, label=u.text)
+                except Exception as exc:  # a broken device must not take the loop down
+                    self._sink_failed(exc)
+                    self.sink.play(d.cue.audio, token=d.cue.token, label=u.text)
+                self.counters["spoken"] += 1
+                self.counters["words"] += u.words
+                self._record(self.clock(), "speak", token=d.cue.token, text=u.text,
+                             priority=u.priority.name.lower(), interrupt=d.cut is not None,
+                             cached=u.meta.get("cached", False), hazard_id=u.hazard_id,
+                             reason=u.reason, source=u.source, about=u.about, action=u.action,
+                             band=u.band, side=u.side, safety=u.is_safety,
+                             queued_s=round(self.clock() - d.cue.submitted, 3),
+                             replay=d.cue.replays,
+                             audio_ready_ms=u.meta.get("audio_ready_ms"),
+                             duration_s=round(d.cue.duration_s, 3), **_points(u))
+            elif isinstance(d, Ended):
+                if d.how == "cut":
+                    self.counters["speech_cut"] += 1
+                self._record(d.t, "speech_end", token=d.cue.token, text=u.text, how=d.how,
+                             played_s=round(d.played_s, 3), priority=u.priority.name.lower(),
+                             safety=u.is_safety, band=u.band, side=u.side, about=u.about,
+                             cut_by=None if d.by is None else d.by.name.lower(),
+                             cut_by_lower_or_equal=d.by is not None and d.by <= u.priority)
+            elif isinstance(d, Dropped):
+                self.counters["speech_dropped"] += 1
+                self._record(self.clock(), "speech_dropped", token=d.cue.token, text=u.text,
+                             reason=d.reason, priority=u.priority.name.lower(),
+                             safety=u.is_safety)
+
+    def _sink_failed(self, exc: Exception) -> None:
+        """The device failed: log it, and write speech to WAV files from now on."""
+        self.counters["sink_failures"] += 1
+        log.error("audio sink failed: %s; writing speech to WAV files instead", exc)
+        self.sink = WavFileSink(self.config.audio.wav_dir, clock=self.clock)
 
     def _color_for(self, stamp: float) -> ColorFrame | None:
         tolerance = self.config.narration.color_tolerance_s
@@ -298,3 +389,10 @@ class VoiceLoop:
                              "event": event, **fields})
 
 
+_SILENCE = Audio(np.zeros(0, np.int16), 22050)  # no audio: the scheduler rejects it, logged
+
+
+def _points(u: Utterance) -> dict:
+    """Where the hazard of a warning was, for the study's listener and metrics."""
+    return {k: [round(float(v), 3) for v in u.meta[k]] for k in ("point_base", "point_user")
+            if u.meta.get(k) is not None}

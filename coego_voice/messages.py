@@ -87,6 +87,8 @@ class ArbiterEventKind(str, Enum):
     ROBOT_LOST = "robot_lost"  # the dog node went silent: the user must stop on their own
     ESTOP = "estop"
     ESTOP_RELEASED = "estop_released"
+    ZONE_CHANGED = "zone_changed"  # brake <-> evade within one override of the phone's
+    ROBOT_BACK = "robot_back"  # the dog node is heard again
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,17 @@ class ArbiterEvent:
     reason: str = ""
     side: str = ""  # of the hazard behind an override, when the phone reported one
     band: str = ""
+    point: tuple[float, float, float] | None = None  # the hazard in the user's frame, m
+
+
+@dataclass(frozen=True)
+class MotionEvent:
+    """How fast the robot walks (`speed`, measured) and was told to (`commanded`), m/s: a
+    "resume" cue waits until the one nears the other."""
+
+    stamp: float
+    speed: float
+    commanded: float
 
 
 @dataclass(frozen=True)
@@ -124,16 +137,27 @@ class Description:
 
 
 class Priority(int, Enum):
-    """Speech priority: urgent cues interrupt anything; descriptions interrupt nothing."""
+    """Cue priority. A cue interrupts only a strictly less urgent one; equal or lower waits.
+    `SAFETY` and `URGENT` are the safety cues: never cut by an equal or lower one, and said
+    again after a more urgent one if they still hold."""
 
-    DESCRIPTION = 1
-    STATUS = 2
-    URGENT = 3
+    DESCRIPTION = 1  # what an obstacle is
+    STATUS = 2  # instructions and states: the formation, "path clear", a spoken resume
+    SAFETY = 3  # faults: camera blocked or lost, phone coverage lost
+    URGENT = 4  # a hazard at the user's body height now, the e-stop, a robot not responding
 
 
 @dataclass(frozen=True)
 class Utterance:
-    """A sentence to speak. `cache_key` names pre-synthesized audio for the urgent path."""
+    """A cue to give: speech, or an earcon when `earcon` names one.
+
+    `key` names what it says (a newer cue with the same key replaces a queued one; default:
+    `cache_key` or the text); `about` names the hazard it concerns ("robot:3", "phone:left:head",
+    empty for none) and `action` what it says the robot does about it ("stop", "evade",
+    "resume", "warn", "describe"): together they keep two cues of one hazard from contradicting
+    each other. `ttl_s`: a cue not started within this is dropped (a warning that comes late
+    is worse than none). `cache_key` names pre-synthesized audio for the urgent path.
+    """
 
     stamp: float
     text: str
@@ -143,7 +167,23 @@ class Utterance:
     bearing_deg: float | None = None
     reason: str = ""
     meta: dict = field(default_factory=dict)
+    source: str = ""  # sentinel | describer | arbiter | phone | coverage | formation | fault
+    about: str = ""
+    action: str = ""
+    ttl_s: float = 3.0
+    band: str = ""  # legs | torso | head, of the hazard it warns of
+    side: str = ""  # left | ahead | right
+    earcon: str | None = None
+    key: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            object.__setattr__(self, "key", self.cache_key or self.text)
 
     @property
     def words(self) -> int:
-        return len(self.text.split())
+        return 0 if self.earcon else len(self.text.split())
+
+    @property
+    def is_safety(self) -> bool:
+        return self.priority >= Priority.SAFETY

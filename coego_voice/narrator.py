@@ -1,20 +1,37 @@
-"""The narration policy: what to say, when, and what to keep quiet about.
+"""The narration policy: what to say, what to leave to an earcon, and what to keep quiet about.
 
 A small state machine with an injected clock; it speaks nothing itself. `handle(event)` takes
-sentinel events, describer results, arbiter events and the phone's coverage events and
-returns actions: `Speak` (with
-barge-in for urgent cues), `RequestDescription` (at most one in flight) and `Drop` (a decision
-not to speak, kept for the log). `tick()` releases a description held back by an urgent cue.
+sentinel events, describer results, arbiter events, the phone's coverage, the formation and
+the robot's motion and returns actions: `Speak` (a typed cue: speech or an earcon, with its
+priority, the hazard it is about and its time to live), `RequestDescription` (at most one in
+flight) and `Drop` (a decision not to speak, with its reason, for the log). When a cue is
+said is the speech scheduler's business; `still_holds(utterance)` tells it, just before a
+queued cue starts, whether what it says is still true.
+
+Speech is for what the user cannot feel through the rigid handle:
+- a hazard at head or chest height, the first time (`cooldown_s`), unless at chest height the
+  robot's own camera sees an obstacle too (a cabinet it avoids, not a branch it passes under);
+- faults: the camera blocked or lost, the phone's view of head height lost, the robot not
+  responding, the e-stop;
+- the formation (the user must step in behind the robot, or beside it again);
+- descriptions: what an obstacle is (not at `quiet`; a nameless one at leg height only at
+  `detailed`).
+The robot's stops and sidesteps are felt; they get earcons (brake, evade left / right,
+resume, a zone change within one override); `detailed` also says them.
+
+Coherence: two cues about one hazard never name different actions within `COHERENCE_S`;
+"resume" waits until the robot is back near the speed it was sent to walk at.
 
 Example:
     >>> n = Narrator(NarrationSettings(), SentinelConfig(), clock=lambda: 0.0)
-    >>> hazard = HazardEvent(0.0, 1, True, 0.5, (0.5, 0.0, 0.3), 0.0, 0.3, 0.9, 900, (0, 0))
-    >>> [type(a).__name__ for a in n.handle(hazard)]
-    ['Speak', 'RequestDescription']
+    >>> hazard = HazardEvent(0.0, 1, True, 0.5, (0.5, 0.0, 1.6), 0.0, 1.6, 0.9, 900, (0, 0))
+    >>> [(type(a).__name__, getattr(getattr(a, "utterance", None), "text", "")) for a in n.handle(hazard)]
+    [('Speak', 'Head-height obstacle ahead.'), ('RequestDescription', '')]
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -23,23 +40,31 @@ from dataclasses import dataclass
 from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_voice.config import NarrationSettings, SentinelConfig
 from coego_voice.messages import (
-    ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent, Priority,
-    SightRestoredEvent, Utterance, height_band,
+    ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent,
+    MotionEvent, Priority, SightRestoredEvent, Utterance, height_band,
 )
 from coego_voice.phrasing import (
     STATUS_PHRASES, obstacle_label, override_text, sentence, urgent_text,
 )
 
-SPEECH_WPS = 2.9  # espeak-ng at 175 words per minute, used to estimate when speech ends
 MERGE_WINDOW_S = 2.0  # the sentinel's cue and the arbiter's announcement of one hazard
+COHERENCE_S = 2.0  # no two cues of one hazard with different actions within this
+CONTRADICTING = {"stop", "evade"}  # actions that contradict each other ("warn" goes with both)
+HUMAN_BANDS = ("torso", "head")  # what the robot passes under and the user walks into
+EARCON_REPEAT_S = 0.5  # the same earcon again within this is one cue, not two
+RESUME_MIN_SPEED = 0.2  # m/s: a command slower than this is not walking on
+RESUME_WAIT_S = 6.0  # a resume not reached within this is not said
+# the phone reports no identity for a hazard: one on the same side at the same height is the
+# same one until the robot has walked past it (the phone's warning zone, 1.6 m, and a margin)
+SAME_HAZARD_M = 2.5
+COVERAGE_HOLD_S = 1.0  # the phone's view of head height lost this long before it is said
 
 
 @dataclass(frozen=True)
 class Speak:
-    """Say `utterance`; `interrupt` stops whatever is playing (barge-in)."""
+    """Give the cue `utterance` (the scheduler decides when; earcons play at once)."""
 
     utterance: Utterance
-    interrupt: bool
 
 
 @dataclass(frozen=True)
@@ -76,18 +101,25 @@ class Narrator:
         self.override_active = False  # any override or stop (brake, evade, stale, e-stop)
         self.blind = False
         self.coverage_lost = False
-        self._stale_said = False
+        self.stale = False
+        self.robot_lost = False
+        self.single_file: bool | None = None
         self._last_urgent: tuple[float, str] | None = None  # (time, side) of the urgent cue
         self._last_override: tuple[float, str] | None = None
         self._last_coverage_cue = -float("inf")
+        self._last_blind_cue = -float("inf")
         self._urgent_for: set[int] = set()
         self._in_flight: tuple[int, float] | None = None  # (hazard_id, deadline)
         self._described: dict[int, float] = {}  # hazard_id -> distance when described
         self._spoken: dict[tuple, tuple[float, float]] = {}  # key -> (time, distance)
+        self._said_about: dict[str, tuple[float, float]] = {}  # key -> (time, odometer) said
+        self._odometer = 0.0  # m the robot walked (from MotionEvents)
+        self._motion_at: float | None = None
+        self._actions: dict[str, tuple[float, str]] = {}  # hazard key -> (time, action)
+        self._earcons: dict[str, float] = {}
         self._words: deque[tuple[float, int]] = deque()
-        self._playing: tuple[Priority, float] | None = None  # (priority, until)
-        self._pending: tuple[Utterance, float] | None = None  # description held back
-        self._last_blind_cue = -float("inf")
+        self._resume_since: float | None = None  # an override ended; resume cue pending
+        self._coverage_since: float | None = None  # lost, not yet said
 
     def update_settings(self, **changes) -> None:
         """Change run-time settings (cooldowns, verbosity, ...), validated as at start-up."""
@@ -97,46 +129,53 @@ class Narrator:
     # -- inputs -------------------------------------------------------------------------------
     def handle(self, event) -> list[Action]:
         """Feed one event; returns what to do about it."""
-        if isinstance(event, HazardEvent):
-            return self._on_hazard(event)
-        if isinstance(event, ClearEvent):
-            return self._on_clear(event)
-        if isinstance(event, Description):
-            return self._on_description(event)
-        if isinstance(event, ArbiterEvent):
-            return self._on_arbiter(event)
-        if isinstance(event, BlindEvent):
-            return self._on_blind(event)
-        if isinstance(event, CoverageEvent):
-            return self._on_coverage(event)
-        if isinstance(event, FormationEvent):
-            return self._on_formation(event)
-        if isinstance(event, SightRestoredEvent):
-            self.blind = False
-            return []
-        return [Drop(f"unknown event {type(event).__name__}")]
-
-    def playback_finished(self) -> None:
-        """The audio sink says the current utterance ended (earlier than estimated)."""
-        self._playing = None
+        handler = {HazardEvent: self._on_hazard, ClearEvent: self._on_clear,
+                   Description: self._on_description, ArbiterEvent: self._on_arbiter,
+                   BlindEvent: self._on_blind, CoverageEvent: self._on_coverage,
+                   FormationEvent: self._on_formation, MotionEvent: self._on_motion,
+                   SightRestoredEvent: self._on_sight}.get(type(event))
+        if handler is None:
+            return [Drop(f"unknown event {type(event).__name__}")]
+        return handler(event)
 
     def tick(self) -> list[Action]:
-        """Time passes: expire the in-flight request, release a held-back description."""
+        """Time passes: expire the in-flight request and a resume that never came."""
         now = self.clock()
         out: list[Action] = []
         if self._in_flight and now > self._in_flight[1]:
             out.append(Drop("description deadline passed", hazard_id=self._in_flight[0]))
             self._in_flight = None
-        if self._pending and not self._busy_with_urgent(now):
-            utterance, deadline = self._pending
-            self._pending = None
-            if now > deadline:
-                out.append(Drop("stale after urgent cue", utterance.text, utterance.hazard_id))
-            elif self.hazard is None or self.hazard.hazard_id != utterance.hazard_id:
-                out.append(Drop("hazard gone", utterance.text, utterance.hazard_id))
+        if self._resume_since is not None and now - self._resume_since > RESUME_WAIT_S:
+            self._resume_since = None
+            out.append(Drop("resume: the robot did not walk on at its speed"))
+        if self._coverage_since is not None and now - self._coverage_since >= COVERAGE_HOLD_S:
+            self._coverage_since = None
+            if now - self._last_coverage_cue < self.settings.blind_cooldown_s:
+                out.append(Drop("coverage cue in cooldown"))
             else:
-                out.append(self._speak(utterance, interrupt=False))
+                self._last_coverage_cue = now
+                out += self._say(Utterance(now, STATUS_PHRASES["status:coverage"],
+                                           Priority.SAFETY, cache_key="status:coverage",
+                                           source="coverage", ttl_s=6.0,
+                                           reason="phone view of head height lost"))
         return out
+
+    def still_holds(self, u: Utterance) -> str | None:
+        """None when `u` is still true; else why not (the scheduler drops it unsaid)."""
+        if u.about.startswith("robot:"):
+            if self.hazard is None or f"robot:{self.hazard.hazard_id}" != u.about:
+                return "hazard gone or passed"
+        elif u.about.startswith("phone:") and u.action in CONTRADICTING:
+            if not self.override_active:
+                return "the override ended"
+        checks = {"status:coverage": self.coverage_lost, "status:blind": self.blind,
+                  "status:stale": self.stale, "status:robot_lost": self.robot_lost,
+                  "status:resume": not self.override_active,
+                  "status:single_file": self.single_file is True,
+                  "status:side_by_side": self.single_file is False}
+        if u.cache_key in checks and not checks[u.cache_key]:
+            return "no longer true"
+        return None
 
     @property
     def description_in_flight(self) -> bool:
@@ -151,19 +190,24 @@ class Narrator:
         now = self.clock()
         out: list[Action] = []
         band = self._band(hazard)
+        about = f"robot:{hazard.hazard_id}"
         if hazard.distance < self.urgent_distance and hazard.hazard_id not in self._urgent_for:
             self._urgent_for.add(hazard.hazard_id)
-            key = f"urgent:{hazard.side}:{band}"
             text = urgent_text(hazard.side, band)
-            if self._recent(self._last_override, hazard.side, now):
+            if band not in HUMAN_BANDS and self.settings.verbosity != "detailed":
+                out.append(Drop("leg height: the robot sees it and the handle tells",
+                                text, hazard.hazard_id))
+            elif self._recent(self._last_override, hazard.side, now):
                 out.append(Drop("merged with the arbiter's announcement for the same hazard",
                                 text, hazard.hazard_id))
             else:
                 self._last_urgent = (now, hazard.side)
-                out.append(self._speak(Utterance(now, text, Priority.URGENT, hazard.hazard_id,
-                                                 key, hazard.bearing_deg,
-                                                 reason="urgent distance"), interrupt=True))
-        if self.settings.verbosity == "terse":
+                out += self._say(Utterance(
+                    now, text, Priority.URGENT, hazard.hazard_id, f"urgent:{hazard.side}:{band}",
+                    hazard.bearing_deg, "urgent distance", source="sentinel", about=about,
+                    action="warn", ttl_s=1.0, band=band, side=hazard.side,
+                    meta={"point_base": hazard.point_base}))
+        if self.settings.verbosity == "quiet":
             return out
         described_at = self._described.get(hazard.hazard_id)
         if described_at is not None and hazard.distance >= described_at * self.settings.closer_factor:
@@ -187,13 +231,10 @@ class Narrator:
             self.hazard = None
         if self._in_flight and self._in_flight[0] == event.hazard_id:
             self._in_flight = None  # its answer, if it comes, is dropped as "hazard gone"
-        if self._pending and self._pending[0].hazard_id == event.hazard_id:
-            out.append(Drop("hazard gone", self._pending[0].text, event.hazard_id))
-            self._pending = None
         if self.settings.speak_clear and not self.override_active and not self.blind:
-            now = self.clock()
-            out.append(self._speak(Utterance(now, STATUS_PHRASES["status:clear"], Priority.STATUS,
-                                             cache_key="status:clear"), interrupt=False))
+            out += self._say(Utterance(self.clock(), STATUS_PHRASES["status:clear"],
+                                       Priority.STATUS, cache_key="status:clear",
+                                       source="sentinel", ttl_s=2.0))
         elif self.settings.speak_clear:
             out.append(Drop("no 'clear' while an override or stop is active, or when blind"))
         return out
@@ -213,87 +254,151 @@ class Narrator:
         band = self._band(h)
         label = obstacle_label(d.text)
         text = sentence(d.text, h.distance, h.bearing_deg, band)
+        if label is None and band not in HUMAN_BANDS and self.settings.verbosity != "detailed":
+            return [Drop("nothing to name at leg height: the robot's avoidance is felt",
+                         text, d.hazard_id)]
         key = (h.side, band, label)
         if self._in_cooldown(key, h.distance, now):
             return [Drop("cooldown: same hazard spoken recently", text, d.hazard_id)]
         words = len(text.split())
         if self._words_last_minute(now) + words > self.settings.max_words_per_minute:
             return [Drop("words-per-minute cap", text, d.hazard_id)]
-        utterance = Utterance(now, text, Priority.DESCRIPTION, d.hazard_id,
-                              bearing_deg=h.bearing_deg, reason=f"described by {d.source}",
-                              meta={"label": label, "vlm_text": d.text})
         self._spoken[key] = (now, h.distance)
         self._spoken[(h.side, band)] = (now, h.distance)
-        if self._busy_with_urgent(now):  # descriptions never interrupt urgent cues
-            self._pending = (utterance, in_flight[1])
-            return [Drop("held back behind an urgent cue", text, d.hazard_id)]
-        return [self._speak(utterance, interrupt=False)]
+        return self._say(Utterance(
+            now, text, Priority.DESCRIPTION, d.hazard_id, bearing_deg=h.bearing_deg,
+            reason=f"described by {d.source}", meta={"label": label, "vlm_text": d.text,
+                                                      "point_base": h.point_base},
+            source="describer", about=f"robot:{h.hazard_id}", action="describe",
+            ttl_s=max(0.1, in_flight[1] - now), band=band, side=h.side))
 
     def _on_arbiter(self, e: ArbiterEvent) -> list[Action]:
         now = self.clock()
         kind = e.kind
         if kind in (ArbiterEventKind.OVERRIDE_ENDED, ArbiterEventKind.ESTOP_RELEASED):
             was_active = self.override_active
-            self.override_active = self.braking = False
-            self._stale_said = False
+            self.override_active = self.braking = self.stale = False
             if was_active:
-                return [self._speak(Utterance(now, STATUS_PHRASES["status:resume"],
-                                              Priority.STATUS, cache_key="status:resume",
-                                              reason=kind.value), interrupt=False)]
+                self._resume_since = now  # said once the robot walks on (see _on_motion)
+            return []
+        if kind == ArbiterEventKind.ROBOT_BACK:
+            self.robot_lost = False
             return []
         self.override_active = True
-        if self._pending:  # the robot's state changed: a held-back description is moot
-            self._pending = None
-        if kind == ArbiterEventKind.OVERRIDE_STARTED:
-            self.braking = e.braking
-            if e.side and e.band:
-                key = f"{'brake' if e.braking else 'evade'}:{e.side}:{e.band}"
-                text = override_text(e.braking, e.side, e.band)
-                merged = self._recent(self._last_urgent, e.side, now)
-                self._last_override = (now, e.side)
-                if merged:  # the sentinel already warned of this hazard: one message, not two
-                    return [Drop("merged with the sentinel's warning for the same hazard", text)]
-            else:
-                key = "status:brake" if e.braking else "status:evade"
-                text = STATUS_PHRASES[key]
-        elif kind in (ArbiterEventKind.STALE_STOP, ArbiterEventKind.ROBOT_LOST):
+        if self._resume_since is not None:
+            self._resume_since = None
+        if kind in (ArbiterEventKind.OVERRIDE_STARTED, ArbiterEventKind.ZONE_CHANGED):
+            return self._on_override(e, now)
+        if kind in (ArbiterEventKind.STALE_STOP, ArbiterEventKind.ROBOT_LOST):
             self.braking = True
-            key = "status:stale" if kind == ArbiterEventKind.STALE_STOP else "status:robot_lost"
-            text = STATUS_PHRASES[key]
-            if self._stale_said:
-                return [Drop("stale stop already announced", text)]
-            self._stale_said = True
-        else:
-            self.braking, key = True, "status:estop"
-            text = STATUS_PHRASES[key]
-        return [self._speak(Utterance(now, text, Priority.URGENT, cache_key=key,
-                                      reason=e.reason or kind.value), interrupt=True)]
+            stale = kind == ArbiterEventKind.STALE_STOP
+            key = "status:stale" if stale else "status:robot_lost"
+            if (self.stale if stale else self.robot_lost):
+                return [Drop("already announced", STATUS_PHRASES[key])]
+            self.stale, self.robot_lost = (True, self.robot_lost) if stale else (self.stale, True)
+            return self._say(Utterance(now, STATUS_PHRASES[key],
+                                       Priority.SAFETY if stale else Priority.URGENT,
+                                       cache_key=key, reason=e.reason or kind.value,
+                                       source="fault", ttl_s=10.0))
+        self.braking = True
+        return self._say(Utterance(now, STATUS_PHRASES["status:estop"], Priority.URGENT,
+                                   cache_key="status:estop", reason=e.reason or kind.value,
+                                   source="arbiter", action="stop", ttl_s=3.0))
+
+    def _on_override(self, e: ArbiterEvent, now: float) -> list[Action]:
+        """A brake or sidestep of the phone's: an earcon; speech for a hazard at the user's
+        body height the first time (every time at `detailed`)."""
+        self.braking = e.braking
+        action = "stop" if e.braking else "evade"
+        about = f"phone:{e.side}:{e.band}" if e.side and e.band else "phone"
+        zone = e.kind == ArbiterEventKind.ZONE_CHANGED
+        if zone:
+            name = "zone"
+        elif e.braking:
+            name = "brake"
+        else:  # the robot steps away from the hazard's side
+            name = {"left": "evade_right", "right": "evade_left"}.get(e.side, "evade")
+        out = self._say(Utterance(now, f"[{name}]", Priority.STATUS, source="arbiter",
+                                  about=about, action=action, earcon=name, ttl_s=0.5,
+                                  band=e.band, side=e.side, reason=e.reason,
+                                  meta={"point_user": e.point}))
+        if not (e.side and e.band):
+            if self.settings.verbosity == "detailed" and not zone:
+                key = "status:brake" if e.braking else "status:evade"
+                out += self._say(Utterance(now, STATUS_PHRASES[key], Priority.STATUS,
+                                           cache_key=key, source="arbiter", about=about,
+                                           action=action, ttl_s=1.5, reason=e.reason))
+            return out
+        detailed = self.settings.verbosity == "detailed"
+        # the earcon says what the robot does; words say where the hazard is (and, at
+        # `detailed`, the action too)
+        text = override_text(e.braking, e.side, e.band) if detailed else \
+            urgent_text(e.side, e.band)
+        human = e.band in HUMAN_BANDS
+        if not human and not detailed:
+            return out + [Drop("leg height: the handle tells", text)]
+        if e.band == "torso" and self.hazard is not None and not detailed:
+            # the robot's camera sees an obstacle too: a cabinet, not a branch it passes under
+            return out + [Drop("the robot sees it too: its avoidance is felt", text)]
+        said = self._said_about.get(about)
+        if said is not None and now - said[0] < self.settings.cooldown_s \
+                and self._odometer - said[1] < SAME_HAZARD_M and not detailed:
+            return out + [Drop("this hazard was said already", text)]
+        merged = self._recent(self._last_urgent, e.side, now)
+        self._last_override = (now, e.side)
+        if merged:  # the sentinel already warned of this hazard: one message, not two
+            return out + [Drop("merged with the sentinel's warning for the same hazard", text)]
+        self._said_about[about] = (now, self._odometer)
+        cache_key = f"{'brake' if e.braking else 'evade'}:{e.side}:{e.band}" if detailed \
+            else f"urgent:{e.side}:{e.band}"
+        return out + self._say(Utterance(
+            now, text, Priority.URGENT if human else Priority.STATUS, cache_key=cache_key,
+            reason=e.reason or e.kind.value, source="phone", about=about,
+            action=action if detailed else "warn", ttl_s=1.5, band=e.band, side=e.side,
+            meta={"point_user": e.point}))
+
+    def _on_motion(self, e: MotionEvent) -> list[Action]:
+        """The distance walked (a hazard of the phone's is passed), and a pending resume,
+        given once the robot is back near its commanded speed."""
+        if self._motion_at is not None and e.stamp > self._motion_at and math.isfinite(e.speed):
+            self._odometer += min(e.speed, 3.0) * min(e.stamp - self._motion_at, 1.0)
+        self._motion_at = e.stamp
+        if self._resume_since is None or self.override_active:
+            return []
+        if e.commanded < RESUME_MIN_SPEED or e.speed < self.settings.resume_fraction * e.commanded:
+            return []
+        self._resume_since = None
+        now = self.clock()
+        out = self._say(Utterance(now, "[resume]", Priority.STATUS, source="arbiter",
+                                  action="resume", earcon="resume", ttl_s=0.5))
+        if self.settings.verbosity == "detailed":
+            out += self._say(Utterance(now, STATUS_PHRASES["status:resume"], Priority.STATUS,
+                                       cache_key="status:resume", source="arbiter",
+                                       action="resume", ttl_s=2.0))
+        return out
 
     def _on_coverage(self, e: CoverageEvent) -> list[Action]:
+        """Said once the loss has lasted `COVERAGE_HOLD_S` (`tick`): a user bending for a
+        moment is back up before the words would end."""
         if not e.lost:
             self.coverage_lost = False
+            if self._coverage_since is not None:
+                self._coverage_since = None
+                return [Drop("coverage back before it was said")]
             return []
-        if self.coverage_lost:
-            return []
-        self.coverage_lost = True
-        now = self.clock()
-        if now - self._last_coverage_cue < self.settings.blind_cooldown_s:
-            return [Drop("coverage cue in cooldown")]
-        self._last_coverage_cue = now
-        return [self._speak(Utterance(now, STATUS_PHRASES["status:coverage"], Priority.STATUS,
-                                      cache_key="status:coverage",
-                                      reason=f"phone pitch {e.pitch_deg:.0f} degrees"),
-                            interrupt=False)]
+        if not self.coverage_lost:
+            self.coverage_lost = True
+            self._coverage_since = self.clock()
+        return []
 
     def _on_formation(self, e: FormationEvent) -> list[Action]:
         """An instruction the user must follow for the pair to go on: always said, after
-        whatever urgent cue is playing."""
+        whatever safety cue is playing (at every verbosity: the handle cannot say it)."""
+        self.single_file = e.single_file
         key = "status:single_file" if e.single_file else "status:side_by_side"
-        return [self._speak(Utterance(self.clock(), STATUS_PHRASES[key], Priority.STATUS,
-                                      cache_key=key, reason=e.reason), interrupt=False)]
-
-    def _recent(self, last: tuple[float, str] | None, side: str, now: float) -> bool:
-        return last is not None and last[1] == side and now - last[0] <= MERGE_WINDOW_S
+        return self._say(Utterance(self.clock(), STATUS_PHRASES[key], Priority.STATUS,
+                                   cache_key=key, reason=e.reason, source="formation",
+                                   key="formation", ttl_s=8.0))
 
     def _on_blind(self, e: BlindEvent) -> list[Action]:
         self.blind = True
@@ -301,10 +406,18 @@ class Narrator:
         if now - self._last_blind_cue < self.settings.blind_cooldown_s:
             return [Drop("blind cue in cooldown")]
         self._last_blind_cue = now
-        return [self._speak(Utterance(now, STATUS_PHRASES["status:blind"], Priority.STATUS,
-                                      cache_key="status:blind", reason=e.reason), interrupt=True)]
+        return self._say(Utterance(now, STATUS_PHRASES["status:blind"], Priority.SAFETY,
+                                   cache_key="status:blind", reason=e.reason, source="fault",
+                                   ttl_s=6.0))
+
+    def _on_sight(self, e: SightRestoredEvent) -> list[Action]:
+        self.blind = False
+        return []
 
     # -- bookkeeping --------------------------------------------------------------------------
+    def _recent(self, last: tuple[float, str] | None, side: str, now: float) -> bool:
+        return last is not None and last[1] == side and now - last[0] <= MERGE_WINDOW_S
+
     def _in_cooldown(self, key: tuple, distance: float, now: float) -> bool:
         last = self._spoken.get(key)
         if last is None or now - last[0] >= self.settings.cooldown_s:
@@ -316,13 +429,20 @@ class Narrator:
             self._words.popleft()
         return sum(n for _, n in self._words)
 
-    def _busy_with_urgent(self, now: float) -> bool:
-        return (self._playing is not None and self._playing[0] >= Priority.STATUS
-                and now < self._playing[1])
-
-    def _speak(self, utterance: Utterance, interrupt: bool) -> Speak:
+    def _say(self, u: Utterance) -> list[Action]:
+        """The last checks every cue passes: coherence with the cues before it about the same
+        hazard, and one earcon for one event."""
         now = self.clock()
-        if utterance.priority == Priority.DESCRIPTION:
-            self._words.append((now, utterance.words))
-        self._playing = (utterance.priority, now + utterance.words / SPEECH_WPS + 0.2)
-        return Speak(utterance, interrupt)
+        if u.about and u.action in CONTRADICTING and not u.earcon:  # earcons follow motion
+            last = self._actions.get(u.about)
+            if last is not None and last[1] != u.action and now - last[0] < COHERENCE_S:
+                return [Drop(f"would contradict '{last[1]}' said {now - last[0]:.1f} s ago "
+                             f"about the same hazard", u.text, u.hazard_id)]
+            self._actions[u.about] = (now, u.action)
+        if u.earcon:
+            if now - self._earcons.get(u.earcon, -float("inf")) < EARCON_REPEAT_S:
+                return [Drop("the same earcon just played", u.text)]
+            self._earcons[u.earcon] = now
+        if u.priority == Priority.DESCRIPTION:
+            self._words.append((now, u.words))
+        return [Speak(u)]

@@ -14,19 +14,60 @@ from coego_voice.messages import side_of
 
 _NUMBER_WORDS = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five"}
 
-# Words that describe position, distance, or the question itself rather than the object.
-_NOT_A_NAME = set("""
-a an the this that these those there here it its it's is are was be being appears seems looks
-like very close near nearby far ahead front in on at of to from your you my me i we see can
-image picture photo scene view camera obstacle object thing something item left right center
-centre middle side relative position located directly straight approximately about around
-roughly just slightly meter meters metre metres foot feet inch inches cm m away distance
-and with which what where briefly describe there's it’s up down top bottom behind beside next
-half one two three four five six seven eight nine ten
+# After a preposition (or a negation) the noun is a place or is denied, not the obstacle:
+# 'near the wall', 'not a chair'. A verb starts a new predicate: 'In front of you is a chair'.
+_PLACES = set("""
+on in at near under beside behind next above below over against along across between inside
+outside by onto into toward towards beneath underneath around within from off not no without
 """.split())
-REFUSALS = re.compile(r"\b(sorry|cannot|can't|unable|not sure|no obstacle|nothing|"
-                       r"path is clear|way is clear|all clear)\b")
-_WORD = re.compile(r"[a-z][a-z\-]*")
+_VERBS = set("""
+is are was were be been being am there shows show showing depicts depicting displays contains
+features captures see sees seen make out notice spot observe identify detect tell say looks
+look seems seem appears appear hangs hang stands sits lies blocks obstructs has have could
+would may might will should must does do
+""".split())
+# Carrier phrases ('The image shows', 'This is a photo of', 'I can see', 'It looks like'),
+# position, distance and height words, determiners and quantifiers, hedges, template and
+# prompt words: never the obstacle's name, and each ends one.
+_NOT_A_NAME = _PLACES | _VERBS | set("""
+a an the this that these those here it its they them which what who whose where i we you your my
+me our us and or but with of for as than so to like similar image picture photo photograph scene
+view camera close-up closeup up down some any all two three four five six seven eight nine ten
+one half dozen several many few multiple various each every another other couple pair group
+bunch lot lots kind type sort piece pile stack left right center centre middle side front ahead
+top bottom corner straight directly relative position located close nearby far away distance
+approximately about roughly nearly almost just meter meters metre metres foot feet inch inches
+cm mm head height waist knee shoulder level very quite slightly only also too maybe probably
+possibly likely perhaps apparently clearly visible present shown pictured depicted detected made
+yes okay ok sure well caution warning careful attention assistant user answer output response
+label caption briefly describe description name closest nearest most word words
+""".split())
+# Generic nouns name nothing: 'It is an obstacle', 'a large object' give None.
+_GENERIC = {"obstacle", "obstacles", "object", "objects", "thing", "things", "item", "items",
+            "something", "anything", "everything", "someone", "anyone", "stuff"}
+# Words that qualify a name but are none alone: 'It is red', 'It is hanging from the ceiling'.
+# After a noun a participle ends the name ('a lamp hanging from above'), before one it is
+# part of it ('a hanging lamp').
+_PARTICIPLES = set("""
+hanging standing lying laying sitting leaning resting placed positioned mounted attached
+suspended parked stacked blocking obstructing walking running going leading coming moving
+sticking protruding covered filled holding carrying pushing pulling riding sleeping waiting
+playing looking facing pointing reflecting wearing pushed pulled held locked chained tied propped
+""".split())
+_MODIFIERS = _PARTICIPLES | set("""
+large small big little tall short long wide narrow low high huge tiny thin thick dark bright
+red blue green yellow black white grey gray brown orange pink purple silver old new open closed
+broken empty round square wooden metallic blurry blurred
+""".split())
+REFUSALS = re.compile(r"\b(sorry|cannot|can['’]?t|unable|not sure|not certain|uncertain|unclear|"
+                      r"(?:don['’]?t|do not) (?:know|see)|unknown|n/a|none|nothing|"
+                      r"no (?:obstacle|object)s?|(?:hard|difficult|impossible) to (?:tell|say)|"
+                      r"path is clear|way is clear|all clear|(?:is|looks|seems) clear|"
+                      r"clear (?:path|way))\b")
+_TOKEN = re.compile(r"[a-z]+(?:-[a-z]+)*|,")  # words, and commas: a comma ends a name
+_CLAUSE = re.compile(r"[.!?;:()\[\]\n]")
+_SPECIAL_TOKEN = re.compile(r"<[^<>]*>")  # '<end_of_utterance>', '</s>', '<|im_end|>'
+_CAN_VERB = re.compile(r"\b(i|we|you|one)\s+can\b|\bcan(?=\s+(?:be|not)\b)")  # not 'trash can'
 
 
 def distance_words(metres: float) -> str:
@@ -57,25 +98,53 @@ def height_words(band: str) -> str:
 
 
 def obstacle_label(text: str, max_words: int = 3) -> str | None:
-    """The object's name from a VLM answer, or None for empty, refusing or 'clear' answers."""
+    """The obstacle's name in a VLM answer: lower case, at most `max_words` words, or None.
+
+    A small VLM seldom answers with the name alone. It wraps it in a carrier phrase ('The image
+    shows a ...', 'There's a ...', 'It looks like a ...'), adds a position the depth camera
+    knows better ('on your left, about 1 metre away'), leaks template junk ('Assistant:',
+    '<end_of_utterance>', '**'), echoes the prompt, or refuses. The name is the first noun
+    phrase of a clause, less carrier, place and generic words ('an object'); of a longer one
+    the last words, the head noun last. A wrong or vague name said aloud is worse than the
+    caller's plain 'Obstacle', so a refusal anywhere ('sorry', 'not sure, but ...'), or
+    anything short of a noun ('On the left.', 'It is red.', 'An object.') gives None.
+    """
     if not text or not text.strip():
         return None
-    low = text.lower()
+    low = _SPECIAL_TOKEN.sub(" ", text.lower().replace("\u2019", "'").replace("\u2018", "'"))
     if REFUSALS.search(low):
         return None
-    for part in re.split(r"[.!?;:\n]", low):
-        picked: list[str] = []
-        for word in _WORD.findall(part):
-            if word in _NOT_A_NAME or len(word) < 2:
-                if picked:
-                    break
-                continue
-            picked.append(word)
-            if len(picked) == max_words:
-                break
-        if picked:
-            return " ".join(picked)
+    for clause in _CLAUSE.split(_CAN_VERB.sub(r"\1 ", low)):
+        name = _noun_phrase(_TOKEN.findall(clause))
+        if name:
+            return " ".join(name[max(len(name) - max_words, 0):]) or None
     return None
+
+
+def _noun_phrase(words: list[str]) -> list[str]:
+    """The first run of name words that is more than modifiers and not a place, or []."""
+    picked: list[str] = []
+    place = False  # after 'near', 'on', 'not': the next noun is not the obstacle
+    for word in words:
+        if word == ",":  # 'a small, wooden stool'; 'On the left, a chair'
+            if not set(picked) <= _MODIFIERS:
+                return picked
+            place = False
+            continue
+        ends = (word in _NOT_A_NAME or word in _GENERIC or len(word) < 2
+                or (word in _PARTICIPLES and bool(picked) and picked[-1] not in _MODIFIERS))
+        if not ends:
+            if not place:
+                picked.append(word)
+            continue
+        if word not in _GENERIC and not set(picked) <= _MODIFIERS:
+            return picked
+        picked = []
+        if word in _PLACES:
+            place = True
+        elif word in _VERBS:
+            place = False
+    return [] if set(picked) <= _MODIFIERS else picked
 
 
 def sentence(vlm_text: str | None, distance: float, bearing_deg: float, band: str) -> str:
@@ -89,10 +158,12 @@ def sentence(vlm_text: str | None, distance: float, bearing_deg: float, band: st
 
 
 def urgent_text(side: str, band: str) -> str:
-    """The cached urgent cue for a side and height band: 'Stop. Obstacle ahead, head height.'"""
+    """The cached warning of a hazard at the user's body: 'Head-height obstacle ahead.' It
+    says where, not what the robot does (an earcon says that, and the handle): the robot may
+    walk on under it, so "stop" could contradict it. Short: a walker hears it in 1.5 s."""
     where = "ahead" if side == "ahead" else f"on your {side}"
-    height = {"legs": "low", "torso": "waist height", "head": "head height"}[band]
-    return f"Stop. Obstacle {where}, {height}."
+    height = {"legs": "Low", "torso": "Waist-height", "head": "Head-height"}[band]
+    return f"{height} obstacle {where}."
 
 
 _BAND_WORDS = {"legs": "leg height", "torso": "waist height", "head": "head height"}
@@ -126,7 +197,7 @@ STATUS_PHRASES = {
     "status:estop": "Emergency stop.",
     "status:blind": "Camera view blocked. Take care.",
     "status:clear": "Path clear.",
-    "status:coverage": "Phone pointing down: I may miss obstacles at head height.",
+    "status:coverage": "Phone facing down: head height unseen.",
     "status:single_file": "Narrow passage. Step in behind me.",
     "status:side_by_side": "Walk beside me again.",
 }

@@ -26,7 +26,7 @@ import numpy as np
 
 from coego_nav.depth import ColorFrame
 from coego_nav.geometry import Intrinsics
-from coego_voice.config import ConfigError, load_config
+from coego_voice.config import VERBOSITIES, ConfigError, load_config
 
 log = logging.getLogger(__name__)
 
@@ -145,13 +145,13 @@ def run_replay(source: FolderReplaySource, loop, clock: SimClock, fps: float = 1
 
     `stills`: the images are separate scenes, not a video: each is held for `hold` frames
     (default 3 s, time for the cue and the description to be spoken), then the scene ends, and
-    the next starts `still_period` s later, beyond the narration cooldown, so each scene is
-    judged on its own.
+    the next starts `still_period` s later (at least the narration cooldown), so each scene
+    is judged on its own.
     """
     hold = hold or (max(loop.config.sentinel.debounce_frames + 1, int(3.0 * fps)) if stills
                     else 1)
     if stills:
-        still_period = max(still_period, hold / fps + 1.0)
+        still_period = max(still_period, hold / fps + 1.0, loop.config.narration.cooldown_s + 1)
     per_image: dict[str, list[dict]] = {}
     t = 0.0
     for index, item in enumerate(source):
@@ -194,6 +194,8 @@ def build_loop(args, clock, out: Path, notice=print):
         overrides["mount"]["pitch_deg"] = args.pitch
     if args.prompt:
         overrides["vlm"] = {"prompt": args.prompt}
+    if getattr(args, "verbosity", None):
+        overrides["narration"] = {"verbosity": args.verbosity}
     config = load_config(args.config, overrides)
     describer = make_describer(args.model or config.vlm.model, args.model_path or config.vlm.path,
                                config.vlm.max_new_tokens, config.vlm.quantize_int8, notice=notice)
@@ -204,7 +206,7 @@ def build_loop(args, clock, out: Path, notice=print):
         synth = make_synthesizer("fake")
     for old in (out / "audio").glob("*.wav"):  # a previous run's speech would mix in
         old.unlink()
-    sink = make_sink(args.sink, out / "audio")
+    sink = make_sink(args.sink, out / "audio", clock)
     return VoiceLoop(config, describer, synth, sink, clock=clock, sync_describe=True)
 
 
@@ -219,6 +221,10 @@ def add_loop_arguments(parser: argparse.ArgumentParser, default_out: str) -> Non
                         help="speech synthesizer (fake: tones, no espeak-ng needed)")
     parser.add_argument("--sink", choices=["wav", "auto", "sounddevice", "null"], default="wav",
                         help="where speech goes (default: WAV files under OUT/audio)")
+    parser.add_argument("--verbosity", choices=list(VERBOSITIES),
+                        help="quiet: earcons, and words only for hazards at body height and "
+                             "faults; normal (default): and what an obstacle is; detailed: "
+                             "and the robot's stops and sidesteps, and nameless obstacles")
     parser.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
     parser.add_argument("--no-nav", dest="nav", action="store_false",
                         help="do not run the robot branch and arbiter on the frames")
@@ -305,7 +311,9 @@ def run_and_report(command: str, args, folder: Path, intrinsics: Path | None = N
         per_image = run_replay(source, loop, clock, getattr(args, "fps", 10.0), stills, hold,
                                nav=nav)
     finally:
-        loop.close()
+        closing = loop.close()
+    if closing:  # what was still playing at the end
+        per_image.setdefault("end", []).extend(closing)
     path = write_events(args.out, per_image)
     print(summarize(per_image, loop))
     print(f"events: {path}   audio: {args.out / 'audio'}")

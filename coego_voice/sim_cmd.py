@@ -10,6 +10,11 @@ Examples:
     coego sim --condition all --trials 10 --seed 0 --out coego_out/sim
     coego sim --condition all --trials 50 --seed 100 --max-time 90 --jobs 2
     coego sim --condition robot_only,coego_fused --trials 3 --json
+    coego sim --condition all --trials 24 --seed 300 --max-time 45 --listener off
+
+`--listener on` (the default): the simulated user acts on the warnings it heard whole (a
+head-height one: it ducks; a chest-height one: it passes side-on); `off`: it ignores speech.
+Run both to see what the narration is worth in collisions.
 """
 
 from __future__ import annotations
@@ -51,8 +56,8 @@ def _progress(done: int, total: int, started: float, label: str) -> None:
 
 def run_study(conditions: list[str], trials: int, seed: int, out: Path | None,
               max_time: float, scene_path: Path | None = None, plots: bool = True,
-              progress: bool = True, voice_factory=None, workers: int = 1
-              ) -> tuple[list, dict]:
+              progress: bool = True, voice_factory=None, workers: int = 1,
+              listener: bool = True) -> tuple[list, dict]:
     """Run every (condition, trial), over `workers` processes; returns (results, summary)
     and writes files to `out`."""
     base_scene = load_scene(scene_path) if scene_path else None
@@ -62,7 +67,8 @@ def run_study(conditions: list[str], trials: int, seed: int, out: Path | None,
     if progress and jobs:
         _progress(0, total, started, f"{jobs[0][0]} seed {jobs[0][1]}")
     for result in run_trials(jobs, max_time, base_scene, workers,
-                             keep_trace=out is not None and plots, voice_factory=voice_factory):
+                             keep_trace=out is not None and plots, voice_factory=voice_factory,
+                             listener=listener):
         results.append(result)
         if progress:
             _progress(len(results), total, started, f"{result.condition} seed {result.seed}")
@@ -96,6 +102,10 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=1,
                         help=f"worker processes sharing the trials (default 1; this machine "
                              f"has {os.cpu_count() or 1} CPUs); the results do not change")
+    parser.add_argument("--listener", choices=["on", "off"], default="on",
+                        help="on: the simulated user ducks or turns side-on for a body-height "
+                             "warning it heard whole (after a 1 s reaction); off: it ignores "
+                             "speech (default: on)")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object keyed by condition")
     args = parser.parse_args(argv)
@@ -109,7 +119,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
         _, summary = run_study(conditions, args.trials, args.seed, args.out, args.max_time,
                                args.scene, plots=not args.no_plots, progress=not args.json,
-                               workers=args.jobs)
+                               workers=args.jobs, listener=args.listener == "on")
     except (ValueError, SceneError) as exc:
         print(f"coego sim: {exc}", file=sys.stderr)
         return 2

@@ -44,20 +44,32 @@ class Synthesizer:
 
 
 class FakeSynthesizer(Synthesizer):
-    """A tone of 0.3 s per word: deterministic, instant, for tests. `fail` makes it raise."""
+    """A tone as long as espeak-ng would speak the text: deterministic, instant, for tests and
+    the simulated study, whose listener hears speech for as long as it would really last.
+    `fail` makes it raise.
+
+    Length model, fitted to espeak-ng 1.51 at 175 words a minute on the product's 40
+    phrases (0.15 s rms error): 0.226 s a word at 175 wpm (scaled by the rate), 0.41 s a
+    pause (comma, full stop, colon), 0.26 s of lead-in and tail."""
 
     name = "fake"
 
-    def __init__(self, sample_rate: int = 22050, fail: bool = False):
+    def __init__(self, sample_rate: int = 22050, fail: bool = False, rate_wpm: int = 175):
         self.sample_rate = sample_rate
         self.fail = fail
+        self.rate_wpm = rate_wpm
         self.calls: list[str] = []
+
+    def duration_s(self, text: str) -> float:
+        words = max(1, len(text.split()))
+        pauses = sum(text.count(c) for c in ",.:;!?")
+        return words * 39.5 / self.rate_wpm + 0.41 * pauses + 0.26
 
     def synthesize(self, text: str, timeout: float = 5.0) -> Audio:
         self.calls.append(text)
         if self.fail:
             raise TTSError("fake synthesizer told to fail")
-        n = int(0.3 * max(1, len(text.split())) * self.sample_rate)
+        n = int(self.duration_s(text) * self.sample_rate)
         t = np.arange(n) / self.sample_rate
         return Audio((3000 * np.sin(2 * np.pi * 440 * t)).astype(np.int16), self.sample_rate)
 
@@ -153,5 +165,5 @@ class Pyttsx3Synthesizer(Synthesizer):
 def make_synthesizer(kind: str = "pyttsx3", rate_wpm: int = 175) -> Synthesizer:
     """`pyttsx3` (real speech) or `fake` (tones, for tests)."""
     if kind == "fake":
-        return FakeSynthesizer()
+        return FakeSynthesizer(rate_wpm=rate_wpm)
     return Pyttsx3Synthesizer(rate_wpm=rate_wpm)

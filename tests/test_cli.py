@@ -17,7 +17,7 @@ def test_replay_real_frames_triggers_the_expected_frames(folder, tmp_path, capsy
     if not folder.is_dir():
         pytest.skip(f"{folder} not present")
     rc = replay.main([str(folder), "--height", "0.1", "--stills", "--tts", "fake",
-                      "--model", "geometric", "--out", str(tmp_path)])
+                      "--model", "geometric", "--verbosity", "detailed", "--out", str(tmp_path)])
     assert rc == 0
     records = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     triggered = {r["image"] for r in records if r["event"] == "trigger"}
@@ -28,7 +28,10 @@ def test_replay_real_frames_triggers_the_expected_frames(folder, tmp_path, capsy
         if r["event"] == "trigger":
             assert {"distance_m", "point_base_m", "bearing_deg", "side", "height_m",
                     "valid_fraction"} <= r.keys()
-    assert len(list((tmp_path / "audio").glob("*.wav"))) == len(spoken)
+    assert len(list((tmp_path / "audio").glob("0*.wav"))) == len(spoken)
+    assert (tmp_path / "audio" / "timeline.wav").stat().st_size > 0  # what a listener heard
+    for r in spoken:  # every utterance's fate is in the log
+        assert any(e["event"] == "speech_end" and e["token"] == r["token"] for e in records)
 
 
 def test_demo_runs_one_sim_trial_on_embedded_defaults(tmp_path, capsys):
@@ -95,9 +98,11 @@ def test_bench_json_has_the_figures(capsys):
     assert bench.main(["--json", "--tts", "fake"]) == 0
     figures = json.loads(capsys.readouterr().out)
     for name in ("sentinel_ms", "sentinel_vs_roi_copy", "urgent_audio_ms", "fresh_tts_ms",
-                 "robot_branch_ms", "human_branch_ms", "arbiter_us"):
+                 "robot_branch_ms", "human_branch_ms", "arbiter_us", "scheduler_us",
+                 "bargein_ms", "earcon_ready_ms"):
         assert figures[name]["value"] > 0 and figures[name]["unit"]
         assert "target" in figures[name]
+    assert figures["bargein_device"]["value"] in ("default", "paced")
 
 
 def test_core_imports_stay_light():

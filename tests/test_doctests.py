@@ -9,7 +9,10 @@ MODULES = ["coego_nav.config", "coego_nav.arbiter", "coego_nav.admittance", "coe
            "coego_nav.costmap", "coego_nav.search", "coego_nav.reactive", "coego_nav.safety",
            "coego_nav.robot_branch", "coego_nav.sources", "coego_nav.sim.scene",
            "coego_nav.sim.render", "coego_nav.sim.camera", "coego_nav.sim.agents",
-           "coego_voice.guide", "coego_voice.study.report", "coego_voice.sentinel"]
+           "coego_voice.guide", "coego_voice.study.report", "coego_voice.sentinel",
+           "coego_voice.audio", "coego_voice.scheduler", "coego_voice.earcons",
+           "coego_voice.narrator", "coego_voice.sounddevice_sink",
+           "coego_voice.study.narration"]
 
 
 @pytest.mark.parametrize("name", MODULES)

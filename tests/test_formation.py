@@ -87,7 +87,7 @@ def test_the_guide_asks_for_single_file_out_loud_and_for_side_by_side_once_throu
     assert record["single_file"] is True and "held by the phone" in record["reason"]
     # walking on, the phone quiet: the robot's frames now carry its odometry, 4 cm each
     robot_z, phone_z = robot_depth(guide), phone_depth()
-    for _ in range(45):  # 1.5 s, 1.8 m
+    for _ in range(75):  # 2.5 s, 3 m (the second instruction waits for the first to end)
         clock.t = round(clock.t + FRAME, 6)
         guide.robot_frame(DepthFrame.from_array(robot_z, K_D435, clock.t), (3.0, 0.0),
                           (0.04, 0.0, 0.0))

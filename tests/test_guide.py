@@ -30,8 +30,9 @@ def phone_depth(boxes=(), pitch_deg=0.0):
 
 
 def run(guide, clock, seconds, robot_boxes=(), phone_boxes=(), robot=True, phone=True,
-        phone_pitch=0.0):
-    """30 Hz frames from each branch (when on), the arbiter at 50 Hz."""
+        phone_pitch=0.0, moving=False):
+    """30 Hz frames from each branch (when on), the arbiter at 50 Hz; `moving`: the robot's
+    odometry says it walks as commanded (else it reads standing still)."""
     robot_z = robot_depth(guide, robot_boxes)
     phone_z = phone_depth(phone_boxes, phone_pitch)
     p = math.radians(phone_pitch)
@@ -42,7 +43,10 @@ def run(guide, clock, seconds, robot_boxes=(), phone_boxes=(), robot=True, phone
     while clock.t < end - 1e-9:
         if clock.t >= next_frame - 1e-9:
             if robot:
-                guide.robot_frame(DepthFrame.from_array(robot_z, K_D435, clock.t), (3.0, 0.0))
+                last = outs[-1].twist if outs and moving else None
+                motion = (last.vx / 30, last.vy / 30, last.wz / 30) if last else (0.0, 0.0, 0.0)
+                guide.robot_frame(DepthFrame.from_array(robot_z, K_D435, clock.t), (3.0, 0.0),
+                                  motion)
             if phone:
                 guide.phone_frame(DepthFrame.from_array(phone_z, K_PHONE, clock.t), gravity, 0.8)
             next_frame += 1 / 30
@@ -55,9 +59,15 @@ def spoken(guide):
     return [r["text"] for r in guide.records if r["event"] == "speak"]
 
 
-def new_guide():
+def earcons(guide):
+    return [r["name"] for r in guide.records if r["event"] == "earcon"]
+
+
+def new_guide(**narration):
     clock = Clock()
-    return Guide.for_tests(clock=clock), clock
+    guide = Guide.for_tests(clock=clock)
+    guide.voice.narrator.update_settings(**narration)
+    return guide, clock
 
 
 LAMP = ((0.7, -0.3, 1.45), (1.0, 0.3, 1.7))  # head height, 0.7 m in front of the user
@@ -72,11 +82,15 @@ def test_head_height_brake_is_announced_with_its_reason_and_resumes():
     assert braking[-1].twist.vx == 0.0
     first_zero = next(o for o in braking if o.selected == "phone")
     assert first_zero.twist.vx == 0.0  # immediately, not ramped down
-    assert spoken(guide).count("Stopping: obstacle at head height, ahead.") == 1
-    resumed = run(guide, clock, 2.0)
+    assert spoken(guide).count("Head-height obstacle ahead.") == 1
+    assert earcons(guide) == ["brake"]
+    resumed = run(guide, clock, 2.0)  # the odometry reads standing: no "resume" yet
     assert resumed[-1].selected == "apf" and resumed[-1].twist.vx > 0
+    assert earcons(guide) == ["brake"]
+    run(guide, clock, 1.0, moving=True)  # walking at its command: the resume cue, once
+    assert earcons(guide) == ["brake", "resume"]
     texts = spoken(guide)
-    assert texts[-1] == "Going on." and "Path clear." not in texts
+    assert "Going on." not in texts and "Path clear." not in texts  # felt: not said
 
 
 def test_camera_lost_stops_and_is_said_once_even_while_the_phone_talks():
@@ -88,7 +102,7 @@ def test_camera_lost_stops_and_is_said_once_even_while_the_phone_talks():
 
 
 def test_one_hazard_seen_by_both_branches_is_one_warning_not_two():
-    guide, clock = new_guide()
+    guide, clock = new_guide(verbosity="detailed")  # a cabinet is at leg height: detailed
     run(guide, clock, 0.5)
     box = ((0.45, -0.3, 0.0), (0.8, 0.3, 1.0))  # a cabinet: both viewpoints see it
     outs = run(guide, clock, 1.0, robot_boxes=[box], phone_boxes=[box])
@@ -116,7 +130,7 @@ def test_phone_bent_down_warns_once_and_caps_the_speed():
     full = guide.arbiter.output.vx
     outs = run(guide, clock, 2.0, phone_pitch=40.0)
     texts = spoken(guide)
-    assert texts.count("Phone pointing down: I may miss obstacles at head height.") == 1
+    assert texts.count("Phone facing down: head height unseen.") == 1
     assert guide.arbiter.speed_cap < 1.0 and outs[-1].twist.vx < full
 
 

@@ -17,6 +17,8 @@ from coego_voice.tts import FakeSynthesizer
 from coego_voice.vlm.base import Describer, DescriberError
 
 CONFIG = load_config(None)
+# leg-height boxes in front of the robot: spoken (a nameless one too) only at `detailed`
+DETAILED = load_config(None, {"narration": {"verbosity": "detailed"}})
 MOUNT = CONFIG.mount.to_mount()
 NEAR = to_z16(render(K_D435, MOUNT, [((0.9, -0.2, 0.0), (1.3, 0.2, 0.8))]))
 URGENT = to_z16(render(K_D435, MOUNT, [((0.45, -0.2, 0.0), (0.8, 0.2, 0.8))]))
@@ -76,19 +78,49 @@ def test_trigger_describe_and_speak_grounded_sentence():
     assert json.dumps(records)  # every record is JSON-able
 
 
-def test_urgent_cue_is_cached_and_interrupts():
+def test_urgent_cue_is_cached_and_barges_in_on_a_description():
     clock = Clock()
-    sink = NullSink()
-    loop = VoiceLoop.for_tests(clock=clock, sink=sink)
-    records = run(loop, clock, URGENT)
+    sink = NullSink(clock=clock)
+    loop = VoiceLoop.for_tests(DETAILED, clock=clock, sink=sink)
+    records = run(loop, clock, NEAR)  # "Obstacle, one metre ahead." starts
+    records += run(loop, clock, URGENT, frames=3, t0=0.3)
     (urgent,) = [r for r in records if r["event"] == "speak" and r["priority"] == "urgent"]
-    assert urgent["cached"] and urgent["interrupt"] and sink.stops >= 1
-    assert urgent["text"] == "Stop. Obstacle ahead, low."
+    assert urgent["cached"] and urgent["interrupt"] and sink.cuts == 1
+    assert urgent["text"] == "Low obstacle ahead."
+    (cut,) = [r for r in records if r["event"] == "speech_end" and r["how"] == "cut"]
+    assert cut["text"] == "Obstacle, one metre ahead." and cut["cut_by"] == "urgent"
+    assert 0.1 <= cut["played_s"] < 0.5 and not cut["cut_by_lower_or_equal"]
+
+
+def test_the_records_hold_the_heard_timeline_from_the_sink():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(DETAILED, clock=clock, sink=NullSink(clock=clock))
+    records = run(loop, clock, NEAR, frames=30)  # 3 s
+    (start,) = [r for r in records if r["event"] == "speak"]
+    (end,) = [r for r in records if r["event"] == "speech_end"]
+    assert end["how"] == "ended" and end["played_s"] == start["duration_s"]
+    assert end["t"] == pytest.approx(start["t"] + start["duration_s"], abs=1e-3)
+
+
+class StalledSink(NullSink):
+    """A device that takes audio and never says it ended."""
+
+    def events(self):
+        return []
+
+
+def test_a_stalled_sink_never_blocks_the_loop_and_the_queue_goes_on():
+    clock = Clock()
+    loop = VoiceLoop.for_tests(DETAILED, clock=clock, sink=StalledSink(clock=clock))
+    records = run(loop, clock, NEAR, frames=60)
+    assert any(r["event"] == "speech_end" and r["how"] == "stalled" for r in records)
+    records = loop.on_arbiter(ArbiterEvent(clock.t, ArbiterEventKind.ESTOP))
+    assert spoken(records) == ["Emergency stop."]
 
 
 def test_missing_colour_gives_geometric_sentence():
     clock = Clock()
-    loop = VoiceLoop.for_tests(describer=FakeVLM(), clock=clock, sync_describe=True)
+    loop = VoiceLoop.for_tests(DETAILED, describer=FakeVLM(), clock=clock, sync_describe=True)
     records = run(loop, clock, NEAR, color=False)
     (desc,) = [r for r in records if r["event"] == "description"]
     assert desc["source"] == "geometric" and "colour" in desc["reason"]
@@ -97,7 +129,8 @@ def test_missing_colour_gives_geometric_sentence():
 
 def test_describer_that_raises_falls_back_and_loop_goes_on():
     clock = Clock()
-    loop = VoiceLoop.for_tests(describer=FakeVLM("raise"), clock=clock, sync_describe=True)
+    loop = VoiceLoop.for_tests(DETAILED, describer=FakeVLM("raise"), clock=clock,
+                               sync_describe=True)
     records = run(loop, clock, NEAR)
     assert spoken(records) == ["Obstacle, one metre ahead."]
     assert loop.counters["describer_failures"] == 1
@@ -107,7 +140,7 @@ def test_describer_that_raises_falls_back_and_loop_goes_on():
 def test_hung_describer_times_out_to_geometry_without_blocking():
     clock = Clock()
     vlm = FakeVLM("hang")
-    config = load_config(None, {"vlm": {"timeout_s": 0.5}})
+    config = load_config(None, {"vlm": {"timeout_s": 0.5}, "narration": {"verbosity": "detailed"}})
     loop = VoiceLoop.for_tests(config, describer=vlm, clock=clock)
     t0 = time.monotonic()
     records = run(loop, clock, NEAR, frames=10)  # simulated 0.9 s; the model never answers
@@ -121,22 +154,23 @@ def test_hung_describer_times_out_to_geometry_without_blocking():
 
 def test_tts_failure_is_logged_and_loop_goes_on():
     clock = Clock()
-    loop = VoiceLoop.for_tests(synthesizer=FakeSynthesizer(fail=True), clock=clock)
+    loop = VoiceLoop.for_tests(DETAILED, synthesizer=FakeSynthesizer(fail=True), clock=clock)
     records = run(loop, clock, URGENT)
-    failed = [r for r in records if r["event"] == "speak"]
-    assert failed and all(r["error"] for r in failed)
+    failed = [r for r in records if r["event"] == "speech_dropped"]
+    assert failed and all("TTS failed" in r["reason"] for r in failed)
     assert loop.counters["tts_failures"] > 0
     assert run(loop, clock, NEAR, t0=5.0)
 
 
 class BrokenSink(NullSink):
-    def play(self, audio, label=""):
+    def play(self, audio, token=0, label=""):
         raise RuntimeError("device vanished")
 
 
 def test_failing_audio_device_falls_back_to_wav_files(tmp_path):
     clock = Clock()
-    config = load_config(None, {"audio": {"wav_dir": str(tmp_path / "wav")}})
+    config = load_config(None, {"audio": {"wav_dir": str(tmp_path / "wav")},
+                                "narration": {"verbosity": "detailed"}})
     loop = VoiceLoop.for_tests(config, sink=BrokenSink(), clock=clock)
     run(loop, clock, URGENT)
     assert list((tmp_path / "wav").glob("*.wav"))

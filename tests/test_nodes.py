@@ -60,7 +60,7 @@ def test_phone_brake_overrides_apf_and_voice_announces_it(daemon, tmp_path):
     moves = [c for c in dog.driver.robot.calls if c[0] == "move"]
     first_brake = moves.index(("move", 0.0, 0.0, 0.0))  # an active brake: standing
     assert all(vx <= 0.0 for _, vx, _, _ in moves[first_brake:])  # then at most a sidestep
-    assert any(text.startswith("Stop") for text in voice.spoken), voice.spoken
+    assert any(text.startswith("Head-height obstacle") for text in voice.spoken), voice.spoken
 
 
 def test_a_phone_that_holds_the_pair_gets_them_single_file_over_the_bus(daemon):

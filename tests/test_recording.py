@@ -42,7 +42,8 @@ def test_record_then_replay(tmp_path, capsys):
     assert 1000 < np.median(depth[depth > 0]) < 6000  # millimetres
 
     capsys.readouterr()
-    status = main(["replay", str(out), "--tts", "fake", "--out", str(tmp_path / "replay")])
+    status = main(["replay", str(out), "--tts", "fake", "--verbosity", "detailed",
+                   "--out", str(tmp_path / "replay")])  # a nameless box at leg height
     printed = capsys.readouterr().out
     assert status == 0
     assert f"frames {len(frames)}," in printed and "Obstacle" in printed, printed

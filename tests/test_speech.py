@@ -51,7 +51,7 @@ def test_pan_puts_left_hazards_in_the_left_ear():
 
 
 def test_wav_sink_writes_readable_files(tmp_path):
-    sink = WavFileSink(tmp_path / "out")
+    sink = WavFileSink(tmp_path / "out", clock=lambda: 0.0)
     audio = FakeSynthesizer().synthesize("two words")
     sink.play(audio, label="Chair, one metre ahead.")
     (path,) = sink.files
@@ -62,14 +62,48 @@ def test_wav_sink_writes_readable_files(tmp_path):
 
 def test_auto_sink_falls_back_to_wav_without_an_audio_device(tmp_path, monkeypatch, caplog):
     import coego_voice.audio as audio_mod
+    from coego_voice import sounddevice_sink
 
     def no_device():
         raise audio_mod.AudioUnavailable("no audio output device: Error querying device -1")
 
-    monkeypatch.setattr(audio_mod.SoundDeviceSink, "__init__", lambda self: no_device())
+    monkeypatch.setattr(sounddevice_sink.SoundDeviceSink, "__init__", lambda self: no_device())
     sink = make_sink("auto", tmp_path)
     assert isinstance(sink, WavFileSink)
     assert "writing speech to WAV" in caplog.text
     with pytest.raises(audio_mod.AudioUnavailable):
         make_sink("sounddevice", tmp_path)
     assert isinstance(make_sink("null", tmp_path), NullSink)
+
+
+def test_the_wav_sinks_timeline_is_what_a_listener_heard(tmp_path):
+    """Cut speech stops (faded) where the next starts; an earcon is mixed over speech."""
+    t = [0.0]
+    sink = WavFileSink(tmp_path, clock=lambda: t[0])
+    level = Audio(np.full(22050, 10000, np.int16), 22050)  # 1 s of a constant level
+    sink.play(level, token=1, label="first")
+    t[0] = 0.5
+    sink.play(level, token=2, label="second")  # barges in
+    t[0] = 1.0
+    sink.overlay(Audio(np.full(2205, 5000, np.int16), 22050), label="[zone]")
+    t[0] = 2.0
+    events = sink.events()
+    assert [(e.token, e.kind) for e in events] == [(1, "cut"), (2, "ended")]
+    assert events[1].t == pytest.approx(1.5)
+    sink.close()
+    heard = read_wav(tmp_path / "timeline.wav").samples[:, 0].astype(int)
+    assert len(heard) == pytest.approx(1.5 * 22050, abs=2)
+    assert heard[5000] == 10000 and heard[int(0.52 * 22050)] == 10000  # the fade, then 2
+    assert heard[int(0.51 * 22050)] > 10000  # first fading out under the second
+    assert heard[int(1.02 * 22050)] == 15000  # the earcon over speech
+
+
+@needs_espeak
+def test_the_fake_synthesizers_lengths_are_espeaks(tts):
+    """The study's listener hears speech as long as espeak-ng would say it."""
+    from coego_voice.phrasing import urgent_cache_keys
+
+    fake = FakeSynthesizer()
+    texts = list(urgent_cache_keys().values())[:12] + ["Wooden chair, one metre ahead."]
+    errors = [abs(fake.synthesize(t).duration_s - tts.synthesize(t).duration_s) for t in texts]
+    assert np.mean(errors) < 0.25 and max(errors) < 0.6

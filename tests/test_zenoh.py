@@ -191,7 +191,8 @@ def test_human_brake_stops_the_robot(rig):
     assert stand
     # 10 s: once in a full run on a slow phase of 2 cores, 5 s was too short
     try:
-        wait_for(lambda: any(s.startswith("Stop") for s in rig.said), 10, "the voice to say stop")
+        wait_for(lambda: any(s.startswith("Head-height obstacle") for s in rig.said), 10,
+                 "the voice to warn of the lamp")
     except AssertionError:
         print("said:", rig.said, "\n", rig.logs())
         raise

@@ -6,7 +6,9 @@
   when told to go single file), reacting with a lag, at most at a walking speed, the chest
   facing the robot's heading (the handle is rigid); a vertical capsule of the user's height
   and shoulder width; posture episodes where the chest camera pitches down 30-45 degrees for
-  1-3 s (the paper's failure).
+  1-3 s (the paper's failure); and a listener (`heed`): a warning heard whole that names
+  head or chest height makes the user, a reaction time later, duck (head) or turn the
+  shoulders to pass side-on (chest) for a while; the pair's path is the robot's either way.
 - `Contacts`: distinct contacts of each body with each solid (which one, at what height).
 
 Example:
@@ -68,6 +70,15 @@ class SimRobot:
 
 
 TURN_RATE = 3.0  # rad/s, about 170 deg/s: a walking person's quickest turn of the torso
+# The listener's response to a warning it heard whole (modelling assumptions, fixed before
+# any study ran with them, not tuned): after `reaction_s`, for HEED_S (about the 1.6 m
+# warning zone and the body's length past it at a slow walk), a head-height warning makes
+# the user duck by DUCK_M (knees and neck bent), a chest-height one turn the shoulders and
+# pass side-on, so the body's half-width is half the chest's depth (CHEST_DEPTH_M, an adult's
+# ~0.25 m, against shoulders of ~0.46 m). A rigid handle leaves no room to step aside.
+HEED_S = 4.0
+DUCK_M = 0.30
+CHEST_DEPTH_M = 0.26
 
 
 @dataclass
@@ -91,15 +102,30 @@ class SimUser:
     pitch: float = 0.0  # chest camera pitch from posture, radians, + = down
     bends: list = field(default_factory=list)  # (start, end, pitch) episodes
     single_file: bool = False  # told to step in behind the robot: on its track, not beside
+    reaction_s: float = 1.0  # from the end of a heard warning to the response
+    heeding: list = field(default_factory=list)  # (start, end, band, side) responses
+    duck: float = 0.0  # m the head is lowered now
+    side_on: bool = False  # shoulders turned to pass a chest-height hazard
     _history: deque = field(default_factory=lambda: deque(maxlen=400))
 
     @property
     def radius(self) -> float:
-        return self.shoulder_width / 2
+        return (CHEST_DEPTH_M if self.side_on else self.shoulder_width) / 2
 
     @property
     def chest_height(self) -> float:
         return 0.72 * self.height
+
+    @property
+    def top(self) -> float:
+        """The top of the head now (lower while ducking)."""
+        return self.height - self.duck
+
+    def heed(self, t: float, band: str, side: str) -> None:
+        """A warning naming `band` (head / torso) and `side` was heard whole at `t`."""
+        if band in ("head", "torso"):
+            start = t + self.reaction_s
+            self.heeding.append((start, start + HEED_S, band, side))
 
     def step(self, t: float, robot: SimRobot, dt: float) -> None:
         self._history.append((t, robot.x, robot.y, robot.yaw))
@@ -110,6 +136,7 @@ class SimUser:
             else:
                 break
         _, rx, ry, ryaw = past
+        self._respond(t)
         c, s = math.cos(ryaw), math.sin(ryaw)
         back, side = self.leash[0], 0.0 if self.single_file else self.leash[1]
         tx = rx + c * back - s * side
@@ -126,6 +153,12 @@ class SimUser:
             self.x += math.cos(toward) * move
             self.y += math.sin(toward) * move
         self.pitch = next((p for a, b, p in self.bends if a <= t < b), 0.0)
+
+    def _respond(self, t: float) -> None:
+        active = [(band, side) for a, b, band, side in self.heeding if a <= t < b]
+        self.heeding = [h for h in self.heeding if h[1] > t]
+        self.duck = DUCK_M if any(band == "head" for band, _ in active) else 0.0
+        self.side_on = any(band == "torso" for band, _ in active)
 
     def pose(self) -> tuple[float, float, float, float]:
         return (self.x, self.y, self.heading, self.pitch)
@@ -240,7 +273,7 @@ class Contacts:
     def _check_user(self, t, user: SimUser) -> list[Contact]:
         out = []
         reach = user.radius + 0.5
-        for i, solid, body in self._near(user.x, user.y, reach, user.height):
+        for i, solid, body in self._near(user.x, user.y, reach, user.top):
             if len(body) == 0:
                 continue
             gap = np.hypot(body[:, 0] - user.x, body[:, 1] - user.y) - user.radius
@@ -251,7 +284,7 @@ class Contacts:
             if hit:
                 self.blocked.add(("user", "any"))
             if self._episode(("user", i), hit, clear):
-                z = min(float(body[gap <= 0.0, 2].max()), user.height)  # highest point hit
+                z = min(float(body[gap <= 0.0, 2].max()), user.top)  # highest point hit
                 out.append(Contact(t, "user", solid.name or solid.label, solid.label,
                                    user.x, user.y, z, height_band(z, user.height)))
         return out

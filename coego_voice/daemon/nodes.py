@@ -47,7 +47,7 @@ from coego_voice.daemon.health import LoopTimer, rss_mb, write_health_file
 from coego_voice.daemon.robots import Driver, Robot
 from coego_voice.daemon.sources import SourceReader
 from coego_voice.guide import to_arbiter_event
-from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+from coego_voice.messages import ArbiterEvent, ArbiterEventKind, Priority
 
 log = logging.getLogger(__name__)
 INBOX_SIZE = 2000  # messages waiting for the loop; beyond, the oldest are dropped (counted)
@@ -383,7 +383,7 @@ class VoiceNode(Node):
             if r["event"] == "speak":
                 self.spoken = (self.spoken + [r["text"]])[-20:]
                 self.publish(self.topics.narration, Narration(
-                    text=r["text"][:500], priority=3 if r["priority"] == "urgent" else 1,
+                    text=r["text"][:500], priority=int(Priority[r["priority"].upper()]),
                     reason=r.get("reason", "")))
             elif r["event"] == "trigger":
                 self.hazards += 1

@@ -22,13 +22,14 @@ from coego_voice.study.trial import TrialResult, run_trial
 
 
 def _run_one(job: tuple) -> TrialResult:
-    condition, seed, max_time, scene, keep_trace = job
-    return run_trial(condition, seed, max_time=max_time, scene=scene, keep_trace=keep_trace)
+    condition, seed, max_time, scene, keep_trace, listener = job
+    return run_trial(condition, seed, max_time=max_time, scene=scene, keep_trace=keep_trace,
+                     listener=listener)
 
 
 def run_trials(jobs: Sequence[tuple[str, int]], max_time: float, scene: Scene | None = None,
-               workers: int = 1, keep_trace: bool = True, voice_factory=None
-               ) -> Iterator[TrialResult]:
+               workers: int = 1, keep_trace: bool = True, voice_factory=None,
+               listener: bool = False) -> Iterator[TrialResult]:
     """Yield the result of each (condition, seed) in `jobs`, in order.
 
     `voice_factory` (the demo's real speech) runs in this process only, so it needs
@@ -41,9 +42,11 @@ def run_trials(jobs: Sequence[tuple[str, int]], max_time: float, scene: Scene | 
     if workers == 1 or len(jobs) <= 1:
         for condition, seed in jobs:
             yield run_trial(condition, seed, max_time=max_time, scene=scene,
-                            voice_factory=voice_factory, keep_trace=keep_trace)
+                            voice_factory=voice_factory, keep_trace=keep_trace,
+                            listener=listener)
         return
-    payload = [(condition, seed, max_time, scene, keep_trace) for condition, seed in jobs]
+    payload = [(condition, seed, max_time, scene, keep_trace, listener)
+               for condition, seed in jobs]
     with ProcessPoolExecutor(min(workers, len(jobs)),
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         yield from pool.map(_run_one, payload)

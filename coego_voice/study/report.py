@@ -23,7 +23,8 @@ from coego_nav.sim.scene import PALETTE, PERSON_ONLY, Box, Cylinder, Scene
 
 FIGURES = ("user_collisions", "head_collisions", "chest_collisions", "robot_collisions",
            "wall_contacts", "completion_s", "stopped_s", "overrides", "min_clearance_user",
-           "messages", "words")
+           "messages", "words", "airtime_fraction", "earcon_count", "speech_words_per_min",
+           "speech_messages_per_min", "safety_cues_cut", "contradictions")
 
 
 def summarize(rows: list[dict]) -> dict:
@@ -42,6 +43,11 @@ def summarize(rows: list[dict]) -> dict:
         if group and "completed" in group[0]:
             entry["completed_rate"] = round(sum(bool(r["completed"]) for r in group)
                                             / len(group), 3)
+        near = sum(int(r.get("hazards_near", 0)) for r in group)
+        if near:  # pooled over the trials: of every body-height hazard the user came near
+            entry["warned_in_time_rate"] = round(
+                sum(int(r.get("hazards_warned", 0)) for r in group) / near, 3)
+            entry["hazards_near"] = near
         out[cond] = entry
     return out
 
@@ -58,6 +64,19 @@ def markdown_table(summary: dict) -> str:
                      f"{s.get('head_collisions_mean', 0):.2f} | {pm('robot_collisions')} | "
                      f"{pm('completion_s')} | {s.get('stopped_s_mean', 0):.1f} | "
                      f"{100 * s.get('completed_rate', 0):.0f}% |")
+    if not any("airtime_fraction_mean" in s for s in summary.values()):
+        return "\n".join(lines)
+    lines += ["", "| condition | airtime | words/min | messages/min | earcons | safety cues cut "
+              "| contradictions | warned in time |", "|---|---|---|---|---|---|---|---|"]
+    for cond, s in summary.items():
+        warned = s.get("warned_in_time_rate")
+        warned_text = "-" if warned is None else f"{warned:.2f} of {s['hazards_near']}"
+        lines.append(f"| {cond} | {s.get('airtime_fraction_mean', 0):.3f} | "
+                     f"{s.get('speech_words_per_min_mean', 0):.1f} | "
+                     f"{s.get('speech_messages_per_min_mean', 0):.1f} | "
+                     f"{s.get('earcon_count_mean', 0):.1f} | "
+                     f"{s.get('safety_cues_cut_mean', 0):.2f} | "
+                     f"{s.get('contradictions_mean', 0):.2f} | {warned_text} |")
     return "\n".join(lines)
 
 

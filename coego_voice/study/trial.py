@@ -11,6 +11,11 @@ Conditions:
 Time is simulated: the robot camera renders at 30 Hz, the phone at 60 Hz, the arbiter ticks
 at 50 Hz, the bodies move at 100 Hz; everything runs on one injected clock.
 
+The narration is measured as the user heard it (`study.narration`): the speech scheduler's
+timeline, with speech as long as espeak-ng says it. With `listener`, the simulated user acts
+on what it heard whole: a warning naming head or chest height makes it duck or step aside
+(`SimUser.heed`); without, it ignores speech, as before.
+
 Example:
     >>> r = run_trial("robot_only", seed=0, max_time=5.0)
     >>> r.condition, r.completed, r.sim_time_s
@@ -28,10 +33,13 @@ from coego_nav.geometry import pose_delta
 from coego_nav.sim.agents import Contacts, SimRobot, SimUser, bending_episodes
 from coego_nav.sim.camera import MockCamera, phone_camera_spec, robot_camera_spec
 from coego_nav.sim.render import Renderer
-from coego_nav.sim.scene import Scene, SceneError, hallway
+from coego_nav.sim.scene import PERSON_ONLY, Scene, SceneError, hallway
 from coego_voice.config import VoiceConfig, load_config
 from coego_voice.guide import Guide
 from coego_voice.loop import VoiceLoop
+from coego_voice.study.narration import (
+    PLACE_M, Approach, Warning, heard_timeline, is_body_height_warning, narration_metrics,
+)
 
 CONDITIONS = ("robot_only", "coego", "coego_fused")
 # coego_fused's phone evades only what the pair would reach within this (at its walking speed;
@@ -67,15 +75,26 @@ class TrialResult:
     messages: int
     words: int
     bends: int
+    listener: bool = False
+    airtime_fraction: float = 0.0
+    earcon_count: int = 0
+    speech_words_per_min: float = 0.0
+    speech_messages_per_min: float = 0.0
+    safety_cues_cut: int = 0
+    contradictions: int = 0
+    hazards_near: int = 0
+    hazards_warned: int = 0
+    warned_in_time_rate: float | None = None  # None: no body-height hazard came near
     collisions: list = field(default_factory=list)
     trace: list = field(default_factory=list)  # (t, robot x, y, yaw, user x, y, source)
     spoken: list = field(default_factory=list)  # (t, x, y, text)
+    timeline: list = field(default_factory=list)  # the cues as heard (study.narration)
     scene: dict = field(default_factory=dict)
 
     def row(self) -> dict:
         """The flat figures, for CSV and JSON."""
         return {k: v for k, v in asdict(self).items()
-                if k not in ("collisions", "trace", "spoken", "scene")}
+                if k not in ("collisions", "trace", "spoken", "scene", "timeline")}
 
 
 def trial_config(user_height: float, robot_height: float = 0.4,
@@ -90,11 +109,12 @@ def trial_config(user_height: float, robot_height: float = 0.4,
 
 def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene | None = None,
               voice_factory=None, bending: bool = True, user_height: float | None = None,
-              keep_trace: bool = True) -> TrialResult:
+              keep_trace: bool = True, listener: bool = False) -> TrialResult:
     """Run one trial to completion (the robot at the goal) or `max_time`.
 
     `voice_factory(config, clock)` builds the voice loop (default: fakes, no audio); the
-    demo passes one with real speech written to WAV."""
+    demo passes one with real speech written to WAV. `listener`: the user acts on the
+    warnings it heard."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
     rng = np.random.default_rng(10_000 + seed)
@@ -121,6 +141,7 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                            clock, renderer)
     _check_cameras(scene, robot_cam, phone_cam)
     contacts = Contacts(scene)
+    heard = HeardNarration(scene, user, listener)
     use_phone = condition != "robot_only"
     next_robot = next_phone = next_tick = 0.0
     last_pose = free_robot = robot.pose()
@@ -155,7 +176,9 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
                 for r in voice.records[spoken_at:]:
                     if r["event"] == "speak":
                         spoken.append((r["t"], robot.x, robot.y, r["text"]))
+                    heard.observe(r, robot, user)
                 spoken_at = len(voice.records)
+                heard.approach(t, user)
             if use_phone and t >= next_phone - 1e-9:
                 frame = phone_cam.read()
                 guide.phone_frame(frame.depth, frame.gravity, user.speed)
@@ -173,10 +196,13 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
             if robot.speed < 0.05 and abs(robot.wz) < 0.05:
                 stopped += DT
     voice.close()
+    for r in voice.records[spoken_at:]:  # what ended with the trial
+        heard.observe(r, robot, user)
     users = [c for c in contacts.contacts if c.body == "user" and c.label != "wall"]
     walls = [c for c in contacts.contacts if c.body == "user" and c.label == "wall"]
     counters = voice.counters
     overrides = guide.arbiter.counters.get("change:override", 0)
+    narration = narration_metrics(voice.records, clock.t, heard.approaches(), heard.warnings)
     return TrialResult(
         condition, seed, round(height, 3), done_at is not None,
         round(done_at if done_at is not None else max_time, 2), round(clock.t, 2),
@@ -185,7 +211,67 @@ def run_trial(condition: str, seed: int, max_time: float = 120.0, scene: Scene |
         sum(c.body == "robot" for c in contacts.contacts), len(walls), overrides,
         round(contacts.min_clearance["user"], 3), round(contacts.min_clearance["robot"], 3),
         counters["spoken"], counters["words"], len([b for b in user.bends if b[0] < clock.t]),
-        [asdict(c) for c in contacts.contacts], trace, spoken, scene.to_dict())
+        listener, **narration, collisions=[asdict(c) for c in contacts.contacts], trace=trace,
+        spoken=spoken, scene=scene.to_dict(),
+        timeline=heard_timeline(voice.records) if keep_trace else [])
+
+
+class HeardNarration:
+    """What the user heard of the narration, placed in the world: body-height warnings heard
+    whole (for `warned_in_time_rate`, and for the listener to act on), and the user's closest
+    approach to each head- or chest-height solid."""
+
+    def __init__(self, scene: Scene, user: SimUser, listener: bool):
+        self.user = user
+        self.listener = listener
+        self.solids = {s.name or s.label: s.sample(0.05)[:, :2] for s in scene.solids
+                       if s.label in PERSON_ONLY}
+        self._closest = {name: (math.inf, 0.0) for name in self.solids}  # (distance, t)
+        self._placed: dict[int, tuple[str | None, str, str]] = {}  # token -> solid, band, side
+        self.warnings: list[Warning] = []
+
+    def observe(self, r: dict, robot: SimRobot, user: SimUser) -> None:
+        """One voice record: a body-height warning started or heard whole."""
+        if is_body_height_warning(r):
+            solid = self._place(r, robot, user)
+            if r["event"] == "earcon":  # an earcon always plays whole, over speech
+                self.warnings.append(Warning(r["t"] + r["duration_s"], solid))
+            else:
+                self._placed[r["token"]] = (solid, r["band"], r["side"])
+        elif r["event"] == "speech_end" and r["token"] in self._placed:
+            solid, band, side = self._placed.pop(r["token"])
+            if r["how"] == "ended":
+                self.warnings.append(Warning(r["t"], solid))
+                if self.listener and side:
+                    self.user.heed(r["t"], band, side)
+
+    def approach(self, t: float, user: SimUser) -> None:
+        for name, pts in self.solids.items():
+            d = float(np.min(np.hypot(pts[:, 0] - user.x, pts[:, 1] - user.y))) - user.radius
+            if d < self._closest[name][0] - 1e-9:
+                self._closest[name] = (d, t)
+
+    def approaches(self) -> list[Approach]:
+        return [Approach(name, t, d) for name, (d, t) in self._closest.items()]
+
+    def _place(self, r: dict, robot: SimRobot, user: SimUser) -> str | None:
+        """The solid the warning's point is on: the robot's camera reports it in the base
+        frame, the phone in the user's (gravity-levelled, facing the user's heading)."""
+        if "point_base" in r:
+            x, y, yaw = robot.x, robot.y, robot.yaw
+            px, py = r["point_base"][:2]
+        elif "point_user" in r:
+            x, y, yaw = user.x, user.y, user.heading
+            px, py = r["point_user"][:2]
+        else:
+            return None
+        wx = x + math.cos(yaw) * px - math.sin(yaw) * py
+        wy = y + math.sin(yaw) * px + math.cos(yaw) * py
+        best = min(self.solids.items(), default=None,
+                   key=lambda kv: float(np.min(np.hypot(kv[1][:, 0] - wx, kv[1][:, 1] - wy))))
+        if best is None or np.min(np.hypot(best[1][:, 0] - wx, best[1][:, 1] - wy)) > PLACE_M:
+            return None
+        return best[0]
 
 
 class _Clock:
