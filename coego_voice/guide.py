@@ -31,7 +31,7 @@ from coego_nav.reactive import PhoneBranch, PhoneResult
 from coego_nav.robot_branch import RobotBranch, RobotStep
 from coego_nav.safety import CommandGuard
 from coego_voice.loop import VoiceLoop
-from coego_voice.messages import ArbiterEvent, ArbiterEventKind
+from coego_voice.messages import ArbiterEvent, ArbiterEventKind, PhoneHazardEvent
 
 
 ALIGN_WINDOW_S = 1.5  # the phone's points reach the costmap after this long walking straight
@@ -63,6 +63,29 @@ def to_arbiter_event(change: SourceChange, inputs) -> ArbiterEvent | None:
     return None
 
 
+class HazardNotice:
+    """A hazard at the user's body within the phone's warning distance, told to the narrator
+    once as it appears, override or not (the fused planner may steer around a lamp the robot
+    passes under without the phone braking for it). Shared by the guide and the voice node."""
+
+    def __init__(self, warning_distance: float):
+        self.warning_distance = warning_distance
+        self._seen: tuple[str, str] | None = None
+
+    def update(self, hazard, now: float) -> PhoneHazardEvent | None:
+        """The phone's latest hazard (a `HumanHazard` or None) -> an event at its onset."""
+        seen = None
+        if hazard is not None and hazard.band in ("torso", "head") \
+                and hazard.distance <= self.warning_distance:
+            seen = (hazard.side, hazard.band)
+        new = seen is not None and seen != self._seen
+        self._seen = seen
+        if not new:
+            return None
+        return PhoneHazardEvent(now, hazard.side, hazard.band, hazard.distance,
+                                hazard.point_user)
+
+
 class Guide:
     """The whole guide-dog loop on one thread, with an injected clock."""
 
@@ -82,6 +105,7 @@ class Guide:
         self._motion: deque[tuple[float, float, float]] = deque(maxlen=90)  # (t, dx, dyaw)
         self.formation = Formation(cfg.nav.formation)
         self._commanded = Twist()  # the last command that went out
+        self.notice = HazardNotice(cfg.nav.reactive.warning_distance)
 
     @classmethod
     def for_tests(cls, **kwargs) -> Guide:
@@ -132,6 +156,9 @@ class Guide:
         # walked the pair into cabinets (seeds 100-107: no trial completed, against 3); only
         # what is far in time can be left to it (`reactive.evade_within_s`, coego_fused)
         self.arbiter.submit(result.command, self.clock())
+        notice = self.notice.update(result.hazard, self.clock())
+        if notice is not None:
+            self.voice.on_arbiter(notice)
         now = self.clock()
         if (self.arbiter.selected == "phone" and result.zone != self._phone_zone
                 and result.zone != "inactive" and result.hazard is not None

@@ -36,8 +36,8 @@ from coego_voice.audio import Audio, AudioSink, NullSink, WavFileSink, pan
 from coego_voice.config import VoiceConfig
 from coego_voice.earcons import make_earcons
 from coego_voice.messages import (
-    BlindEvent, ClearEvent, Description, HazardEvent, MotionEvent, SightRestoredEvent,
-    Utterance, height_band,
+    BlindEvent, ClearEvent, Description, HazardEvent, MotionEvent, PhoneHazardEvent,
+    SightRestoredEvent, Utterance, height_band,
 )
 from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
 from coego_voice.phrasing import urgent_cache_keys
@@ -144,8 +144,8 @@ class VoiceLoop:
         return self.records[start:]
 
     def on_arbiter(self, event) -> list[dict]:
-        """The nav module's hook (`ArbiterEvent`, `CoverageEvent`, `FormationEvent`): keep
-        speech coherent with what the robot does."""
+        """The nav side's hook (`ArbiterEvent`, `CoverageEvent`, `FormationEvent`,
+        `PhoneHazardEvent`): keep speech coherent with what the robot does."""
         start = len(self.records)
         if isinstance(event, CoverageEvent):
             self._record(event.stamp, "coverage", lost=event.lost,
@@ -153,6 +153,9 @@ class VoiceLoop:
         elif isinstance(event, FormationEvent):
             self._record(event.stamp, "formation", single_file=event.single_file,
                          reason=event.reason)
+        elif isinstance(event, PhoneHazardEvent):
+            self._record(event.stamp, "phone_hazard", side=event.side, band=event.band,
+                         distance_m=round(event.distance, 2))
         else:
             self._record(event.stamp, "arbiter", kind=event.kind.value, braking=event.braking,
                          reason=event.reason, side=event.side, band=event.band)

@@ -105,6 +105,19 @@ class ArbiterEvent:
 
 
 @dataclass(frozen=True)
+class PhoneHazardEvent:
+    """The phone sees a hazard at the user's body within its warning distance, whether or
+    not it overrides the robot (the fused planner may steer around it unasked): the user
+    cannot feel a head-height lamp the robot passes under, so it is said."""
+
+    stamp: float
+    side: str
+    band: str
+    distance: float
+    point: tuple[float, float, float]  # in the user's frame, m
+
+
+@dataclass(frozen=True)
 class MotionEvent:
     """How fast the robot walks (`speed`, measured) and was told to (`commanded`), m/s: a
     "resume" cue waits until the one nears the other."""

@@ -41,7 +41,7 @@ from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_voice.config import NarrationSettings, SentinelConfig
 from coego_voice.messages import (
     ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent,
-    MotionEvent, Priority, SightRestoredEvent, Utterance, height_band,
+    MotionEvent, PhoneHazardEvent, Priority, SightRestoredEvent, Utterance, height_band,
 )
 from coego_voice.phrasing import (
     STATUS_PHRASES, obstacle_label, override_text, sentence, urgent_text,
@@ -133,6 +133,7 @@ class Narrator:
                    Description: self._on_description, ArbiterEvent: self._on_arbiter,
                    BlindEvent: self._on_blind, CoverageEvent: self._on_coverage,
                    FormationEvent: self._on_formation, MotionEvent: self._on_motion,
+                   PhoneHazardEvent: self._on_phone_hazard,
                    SightRestoredEvent: self._on_sight}.get(type(event))
         if handler is None:
             return [Drop(f"unknown event {type(event).__name__}")]
@@ -329,33 +330,50 @@ class Narrator:
                                            cache_key=key, source="arbiter", about=about,
                                            action=action, ttl_s=1.5, reason=e.reason))
             return out
+        return out + self._warn_body(now, e.side, e.band, e.point, e.reason or e.kind.value,
+                                     braking=e.braking)
+
+    def _on_phone_hazard(self, e: PhoneHazardEvent) -> list[Action]:
+        """A body-height hazard the phone sees, override or not: said the first time."""
+        if e.band not in HUMAN_BANDS:
+            return []
+        return self._warn_body(self.clock(), e.side, e.band, e.point,
+                               f"phone: {e.band} height {e.distance:.1f} m {e.side}")
+
+    def _warn_body(self, now: float, side: str, band: str, point, reason: str,
+                   braking: bool | None = None) -> list[Action]:
+        """Words for a hazard of the phone's: where it is (and at `detailed` what the robot
+        does about it), the first time, unless the robot's own camera sees it too."""
         detailed = self.settings.verbosity == "detailed"
+        about = f"phone:{side}:{band}"
         # the earcon says what the robot does; words say where the hazard is (and, at
         # `detailed`, the action too)
-        text = override_text(e.braking, e.side, e.band) if detailed else \
-            urgent_text(e.side, e.band)
-        human = e.band in HUMAN_BANDS
+        action = "" if braking is None else ("stop" if braking else "evade")
+        text = override_text(braking, side, band) if detailed and action else \
+            urgent_text(side, band)
+        human = band in HUMAN_BANDS
         if not human and not detailed:
-            return out + [Drop("leg height: the handle tells", text)]
-        if e.band == "torso" and self.hazard is not None and not detailed:
+            return [Drop("leg height: the handle tells", text)]
+        if band == "torso" and self.hazard is not None and not detailed:
             # the robot's camera sees an obstacle too: a cabinet, not a branch it passes under
-            return out + [Drop("the robot sees it too: its avoidance is felt", text)]
+            return [Drop("the robot sees it too: its avoidance is felt", text)]
         said = self._said_about.get(about)
         if said is not None and now - said[0] < self.settings.cooldown_s \
-                and self._odometer - said[1] < SAME_HAZARD_M and not detailed:
-            return out + [Drop("this hazard was said already", text)]
-        merged = self._recent(self._last_urgent, e.side, now)
-        self._last_override = (now, e.side)
+                and self._odometer - said[1] < SAME_HAZARD_M and not (detailed and action):
+            return [Drop("this hazard was said already", text)]
+        merged = self._recent(self._last_urgent, side, now)
+        if action:
+            self._last_override = (now, side)
         if merged:  # the sentinel already warned of this hazard: one message, not two
-            return out + [Drop("merged with the sentinel's warning for the same hazard", text)]
+            return [Drop("merged with the sentinel's warning for the same hazard", text)]
         self._said_about[about] = (now, self._odometer)
-        cache_key = f"{'brake' if e.braking else 'evade'}:{e.side}:{e.band}" if detailed \
-            else f"urgent:{e.side}:{e.band}"
-        return out + self._say(Utterance(
+        cache_key = f"{'brake' if braking else 'evade'}:{side}:{band}" if detailed and action \
+            else f"urgent:{side}:{band}"
+        return self._say(Utterance(
             now, text, Priority.URGENT if human else Priority.STATUS, cache_key=cache_key,
-            reason=e.reason or e.kind.value, source="phone", about=about,
-            action=action if detailed else "warn", ttl_s=1.5, band=e.band, side=e.side,
-            meta={"point_user": e.point}))
+            reason=reason, source="phone", about=about,
+            action=action if detailed and action else "warn", ttl_s=1.5, band=band,
+            side=side, meta={"point_user": point}))
 
     def _on_motion(self, e: MotionEvent) -> list[Action]:
         """The distance walked (a hazard of the phone's is passed), and a pending resume,

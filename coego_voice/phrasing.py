@@ -197,7 +197,7 @@ STATUS_PHRASES = {
     "status:estop": "Emergency stop.",
     "status:blind": "Camera view blocked. Take care.",
     "status:clear": "Path clear.",
-    "status:coverage": "Phone facing down: head height unseen.",
-    "status:single_file": "Narrow passage. Step in behind me.",
-    "status:side_by_side": "Walk beside me again.",
+    "status:coverage": "Phone facing down.",
+    "status:single_file": "Step in behind me.",
+    "status:side_by_side": "Walk beside me.",
 }

@@ -82,7 +82,7 @@ def test_the_guide_asks_for_single_file_out_loud_and_for_side_by_side_once_throu
     assert not guide.formation.single_file
     run(guide, clock, 1.0, phone_boxes=[LAMP])
     assert guide.formation.single_file
-    assert spoken(guide).count("Narrow passage. Step in behind me.") == 1
+    assert spoken(guide).count("Step in behind me.") == 1
     record = next(r for r in guide.records if r["event"] == "formation")
     assert record["single_file"] is True and "held by the phone" in record["reason"]
     # walking on, the phone quiet: the robot's frames now carry its odometry, 4 cm each
@@ -94,5 +94,5 @@ def test_the_guide_asks_for_single_file_out_loud_and_for_side_by_side_once_throu
         guide.phone_frame(DepthFrame.from_array(phone_z, K_PHONE, clock.t), UPRIGHT, 0.8)
         guide.tick(clock.t)
     assert not guide.formation.single_file
-    assert spoken(guide)[-1] == "Walk beside me again."
+    assert spoken(guide)[-1] == "Walk beside me."
     assert [r["single_file"] for r in guide.records if r["event"] == "formation"] == [True, False]

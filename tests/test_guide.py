@@ -130,7 +130,7 @@ def test_phone_bent_down_warns_once_and_caps_the_speed():
     full = guide.arbiter.output.vx
     outs = run(guide, clock, 2.0, phone_pitch=40.0)
     texts = spoken(guide)
-    assert texts.count("Phone facing down: head height unseen.") == 1
+    assert texts.count("Phone facing down.") == 1
     assert guide.arbiter.speed_cap < 1.0 and outs[-1].twist.vx < full
 
 

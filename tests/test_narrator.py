@@ -6,7 +6,7 @@ from coego_nav.messages import CoverageEvent, FormationEvent
 from coego_voice.config import ConfigError, NarrationSettings, SentinelConfig
 from coego_voice.messages import (
     ArbiterEvent, ArbiterEventKind, BlindEvent, ClearEvent, Description, HazardEvent,
-    MotionEvent, Priority,
+    MotionEvent, PhoneHazardEvent, Priority,
 )
 from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
 
@@ -187,7 +187,7 @@ def test_quiet_says_body_height_hazards_and_faults_only():
     assert spoken(n.handle(BlindEvent(0, 0.0)))
     n.handle(CoverageEvent(0, True, 40.0))
     n.clock.t += 1.0
-    assert spoken(n.tick()) == ["Phone facing down: head height unseen."]
+    assert spoken(n.tick()) == ["Phone facing down."]
 
 
 def test_coverage_lost_for_a_moment_is_not_said_and_a_longer_loss_once():
@@ -294,3 +294,19 @@ def test_verbosity_changes_at_run_time_and_settings_are_validated():
         n.update_settings(verbosity="chatty")
     with pytest.raises(ConfigError, match="resume_fraction"):
         n.update_settings(resume_fraction=float("nan"))
+
+
+def test_a_body_height_hazard_the_phone_sees_is_said_once_with_or_without_an_override():
+    n, clock = make()
+    (act,) = n.handle(PhoneHazardEvent(0, "left", "head", 1.4, (1.3, 0.4, 1.7)))
+    assert act.utterance.text == "Head-height obstacle on your left."
+    assert act.utterance.is_safety and act.utterance.meta["point_user"] == (1.3, 0.4, 1.7)
+    clock.t += 0.5  # the phone then brakes for it: the earcon, no second sentence
+    acts = n.handle(override(True, "left", "head"))
+    assert earcons(acts) == ["brake"] and spoken(acts) == []
+    assert n.handle(PhoneHazardEvent(0, "left", "legs", 1.0, (1.0, 0.4, 0.3))) == []
+    # walked past it: one on the same side at the same height is a new one
+    for k in range(40):
+        clock.t += 0.1
+        n.handle(MotionEvent(clock.t, 0.8, 0.8))
+    assert spoken(n.handle(PhoneHazardEvent(0, "left", "head", 1.4, (1.3, 0.4, 1.7))))

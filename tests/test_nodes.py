@@ -70,7 +70,7 @@ def test_a_phone_that_holds_the_pair_gets_them_single_file_over_the_bus(daemon):
     run_for(list(nodes.values()), 3.0)
     dog, voice = nodes["dog"], nodes["voice"]
     assert dog.formation.single_file
-    assert "Narrow passage. Step in behind me." in voice.spoken, voice.spoken
+    assert "Step in behind me." in voice.spoken, voice.spoken
     assert voice.decoder.rejected.total() == 0
 
 

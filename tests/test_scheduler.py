@@ -147,3 +147,13 @@ def test_a_stalled_speaker_is_timed_out_and_the_queue_goes_on():
     assert isinstance(ended, Ended) and ended.how == "stalled" and not ended.heard
     assert isinstance(nxt, Start) and nxt.cue.utterance.text == "next"
     assert s.counters.stalled == 1
+
+
+def test_the_same_cue_again_while_it_plays_is_dropped_but_a_new_one_of_its_key_waits():
+    rig = Rig()
+    rig.submit("Step in behind me.", priority=Priority.STATUS, key="formation")
+    (dup,) = rig.submit("Step in behind me.", priority=Priority.STATUS, key="formation")
+    assert isinstance(dup, Dropped) and "playing" in dup.reason
+    rig.submit("Walk beside me.", priority=Priority.STATUS, key="formation", ttl_s=5)
+    rig.run(2.5)
+    assert rig.said() == ["Step in behind me.", "Walk beside me."]

@@ -46,7 +46,7 @@ from coego_voice.daemon.config import DaemonConfig
 from coego_voice.daemon.health import LoopTimer, rss_mb, write_health_file
 from coego_voice.daemon.robots import Driver, Robot
 from coego_voice.daemon.sources import SourceReader
-from coego_voice.guide import to_arbiter_event
+from coego_voice.guide import HazardNotice, to_arbiter_event
 from coego_voice.messages import ArbiterEvent, ArbiterEventKind, Priority
 
 log = logging.getLogger(__name__)
@@ -333,7 +333,10 @@ class VoiceNode(Node):
         self.last_hazard_at = -math.inf
         self.robot_gone = False
         self.vlm_latency_ms = -1.0
-        for pattern in (self.topics.change, self.topics.coverage, self.topics.formation):
+        self.notice = HazardNotice(cfg.voice.nav.reactive.warning_distance)
+        self._phone_heard = -math.inf
+        for pattern in (self.topics.change, self.topics.coverage, self.topics.formation,
+                        self.topics.hazard):
             self.listen(pattern)
 
     def _handle(self, msg, received: float) -> None:
@@ -352,6 +355,11 @@ class VoiceNode(Node):
             self.loop.on_arbiter(CoverageEvent(received, msg.lost, msg.pitch_deg))
         elif isinstance(msg, FormationMsg):
             self.loop.on_arbiter(FormationEvent(received, msg.single_file, msg.reason))
+        elif isinstance(msg, HazardReport) and msg.origin == "phone":
+            self._phone_heard = received
+            notice = self.notice.update(hazard_from_wire(msg.hazard, received), received)
+            if notice is not None:
+                self.loop.on_arbiter(notice)
 
     def _watch_dog(self, now: float) -> None:
         seen = self.peers.get("dog")
@@ -369,6 +377,8 @@ class VoiceNode(Node):
     def step(self, now: float) -> None:
         for msg, received in self.drain():
             self._handle(msg, received)
+        if now - self._phone_heard > 0.5:  # the phone reports its hazard with every frame
+            self.notice.update(None, now)
         self._watch_dog(now)
         frame = self.readers["voice"].take()
         if frame is not None:
