@@ -54,8 +54,8 @@ HUMAN_BANDS = ("torso", "head")  # what the robot passes under and the user walk
 EARCON_REPEAT_S = 0.5  # the same earcon again within this is one cue, not two
 RESUME_MIN_SPEED = 0.2  # m/s: a command slower than this is not walking on
 RESUME_WAIT_S = 6.0  # a resume not reached within this is not said
-# the phone reports no identity for a hazard: one on the same side at the same height is the
-# same one until the robot has walked past it (the phone's warning zone, 1.6 m, and a margin)
+# the phone reports no identity for a hazard: one at the same height is the same one until
+# the robot has walked past it (the phone's warning zone, 1.6 m, and a margin)
 SAME_HAZARD_M = 2.5
 COVERAGE_HOLD_S = 1.0  # the phone's view of head height lost this long before it is said
 
@@ -346,6 +346,9 @@ class Narrator:
         does about it), the first time, unless the robot's own camera sees it too."""
         detailed = self.settings.verbosity == "detailed"
         about = f"phone:{side}:{band}"
+        # the phone's side of one hazard flips (ahead / right) as the pair nears it: one at
+        # the same height is the same one until the robot has walked past it
+        same = f"phone:{band}"
         # the earcon says what the robot does; words say where the hazard is (and, at
         # `detailed`, the action too)
         action = "" if braking is None else ("stop" if braking else "evade")
@@ -357,7 +360,7 @@ class Narrator:
         if band == "torso" and self.hazard is not None and not detailed:
             # the robot's camera sees an obstacle too: a cabinet, not a branch it passes under
             return [Drop("the robot sees it too: its avoidance is felt", text)]
-        said = self._said_about.get(about)
+        said = self._said_about.get(same)
         if said is not None and now - said[0] < self.settings.cooldown_s \
                 and self._odometer - said[1] < SAME_HAZARD_M and not (detailed and action):
             return [Drop("this hazard was said already", text)]
@@ -366,7 +369,7 @@ class Narrator:
             self._last_override = (now, side)
         if merged:  # the sentinel already warned of this hazard: one message, not two
             return [Drop("merged with the sentinel's warning for the same hazard", text)]
-        self._said_about[about] = (now, self._odometer)
+        self._said_about[same] = (now, self._odometer)
         cache_key = f"{'brake' if braking else 'evade'}:{side}:{band}" if detailed and action \
             else f"urgent:{side}:{band}"
         return self._say(Utterance(

@@ -310,3 +310,11 @@ def test_a_body_height_hazard_the_phone_sees_is_said_once_with_or_without_an_ove
         clock.t += 0.1
         n.handle(MotionEvent(clock.t, 0.8, 0.8))
     assert spoken(n.handle(PhoneHazardEvent(0, "left", "head", 1.4, (1.3, 0.4, 1.7))))
+
+
+def test_one_hazard_whose_side_flips_as_the_pair_nears_it_is_said_once():
+    n, clock = make()
+    assert spoken(n.handle(PhoneHazardEvent(0, "ahead", "head", 1.5, (1.5, 0.0, 1.7))))
+    clock.t += 0.2
+    assert spoken(n.handle(PhoneHazardEvent(0, "right", "head", 1.3, (1.3, -0.2, 1.7)))) == []
+    assert spoken(n.handle(PhoneHazardEvent(0, "right", "torso", 1.3, (1.3, -0.2, 1.2))))
