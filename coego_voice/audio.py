@@ -213,13 +213,13 @@ class NullSink(ClockedSink):
         self.cuts += 1
 
 
-TIMELINE_MAX_S = 900.0  # the heard timeline WAV is written for sessions up to this long
+TIMELINE_MAX_S = 300.0  # the heard timeline WAV covers a session's first 5 minutes (53 MB)
 
 
 class WavFileSink(ClockedSink):
     """Writes each utterance to `<dir>/<n>_<label>.wav` (headless machines, replays, the
     demo), and on `close` `timeline.wav`: what a listener heard, on the clock, cuts faded
-    and earcons mixed in (sessions up to `TIMELINE_MAX_S`)."""
+    and earcons mixed in (the first `TIMELINE_MAX_S` of a session)."""
 
     name = "wav"
 
@@ -238,21 +238,20 @@ class WavFileSink(ClockedSink):
         path = self.directory / f"{self.count:04d}_{slug}.wav"
         write_wav(path, audio)
         self.files.append(path)
-        self._keep(now, audio, None)
+        self._keep(now, audio, None, self._current[0] if self._current else None)
 
     def _overlaid(self, audio: Audio, label: str, now: float) -> None:
-        self._keep(now, audio, audio.duration_s)
+        self._keep(now, audio, audio.duration_s, None)
 
     def _was_cut(self, token: int, played_s: float) -> None:
-        for item in reversed(self._heard):
-            if item[2] is None:
+        for item in self._heard:
+            if item[3] == token and item[2] is None:
                 item[2] = played_s
-                break
 
-    def _keep(self, now: float, audio: Audio, played: float | None) -> None:
+    def _keep(self, now: float, audio: Audio, played: float | None, token) -> None:
         self._t0 = now if self._t0 is None else self._t0
         if now - self._t0 <= TIMELINE_MAX_S:
-            self._heard.append([now, audio, played])
+            self._heard.append([now, audio, played, token])
 
     def close(self) -> None:
         if self._heard:
@@ -263,9 +262,9 @@ class WavFileSink(ClockedSink):
 def render_timeline(heard: list[list], t0: float, sample_rate: int = 22050) -> Audio:
     """Mix (start, audio, played_s) items into one stereo track from `t0`: a cut item is its
     first `played_s` with the last `FADE_S` faded out."""
-    end = max(s + (p if p is not None else a.duration_s) for s, a, p in heard) - t0
+    end = max(s + (p if p is not None else a.duration_s) for s, a, p, *_ in heard) - t0
     out = np.zeros((int(end * sample_rate) + 1, 2), np.float32)
-    for start, audio, played in heard:
+    for start, audio, played, *_ in heard:
         x = audio.samples.astype(np.float32)
         x = np.repeat(x[:, None], 2, axis=1) if x.ndim == 1 else x
         if audio.sample_rate != sample_rate:  # nearest-sample resampling: a timeline to hear
@@ -292,7 +291,7 @@ def make_sink(kind: str, wav_dir: str | Path,
     from coego_voice.sounddevice_sink import SoundDeviceSink
 
     try:
-        return SoundDeviceSink()
+        return SoundDeviceSink(clock=clock)
     except AudioUnavailable as exc:
         if kind == "sounddevice":
             raise

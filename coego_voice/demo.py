@@ -58,7 +58,7 @@ def run_sim_demo(args) -> int:
     print(f"Co-Ego demo: one simulated hallway trial (coego_fused, seed {args.seed}); "
           f"narration as WAV under {out / 'audio'}")
     result = run_trial("coego_fused", args.seed, max_time=args.max_time,
-                       voice_factory=_voice_factory(args, out))
+                       voice_factory=_voice_factory(args, out), listener=True)
     plot = plot_trial(result, out / "trial.png")
     print("What the user heard (earcons and speech; what was cut or dropped, and why):")
     print(format_timeline(result.timeline))

@@ -42,7 +42,7 @@ from coego_voice.messages import (
 from coego_voice.narrator import Drop, Narrator, RequestDescription, Speak
 from coego_voice.phrasing import urgent_cache_keys
 from coego_voice.prompts import Prompt, load_prompt
-from coego_voice.scheduler import Dropped, Ended, SpeechScheduler, Start
+from coego_voice.scheduler import MAX_TEXT, Dropped, Ended, SpeechScheduler, Start
 from coego_voice.sentinel import Sentinel
 from coego_voice.tts import FakeSynthesizer, Synthesizer, TTSError
 from coego_voice.vlm.base import Describer, GeometricDescriber
@@ -193,6 +193,7 @@ class VoiceLoop:
         except Exception as exc:  # a broken device must not take the loop down
             events = []
             self._sink_failed(exc)
+        self.scheduler.gap_s = self.narrator.settings.gap_s  # a run-time setting
         self._carry_out(self.scheduler.playback(events))
 
     def close(self) -> list[dict]:
@@ -233,7 +234,10 @@ class VoiceLoop:
             return
         audio = self.cache.get(u.cache_key) if u.cache_key else None
         cached = audio is not None
-        if audio is None and u.text.strip() and len(u.text) <= 200:
+        if not isinstance(u.text, str):
+            log.error("speech cue with text of type %s dropped", type(u.text).__name__)
+            return
+        if audio is None and u.text.strip() and len(u.text) <= MAX_TEXT:
             try:
                 audio = self.synth.synthesize(u.text)
             except TTSError as exc:
@@ -253,11 +257,7 @@ class VoiceLoop:
         if audio is None:
             log.error("no earcon named %r", u.earcon)
             return
-        try:
-            self.sink.overlay(audio, label=u.text)
-        except Exception as exc:
-            self._sink_failed(exc)
-            self.sink.overlay(audio, label=u.text)
+        self._to_sink(lambda sink: sink.overlay(audio, label=u.text))
         self.counters["earcons"] += 1
         self._record(self.clock(), "earcon", name=u.earcon, about=u.about, action=u.action,
                      band=u.band, side=u.side, duration_s=round(audio.duration_s, 3),
@@ -269,11 +269,8 @@ class VoiceLoop:
         for d in decisions:
             u = d.cue.utterance
             if isinstance(d, Start):
-                try:
-                    self.sink.play(d.cue.audio, token=d.cue.token, label=u.text)
-                except Exception as exc:  # a broken device must not take the loop down
-                    self._sink_failed(exc)
-                    self.sink.play(d.cue.audio, token=d.cue.token, label=u.text)
+                cue = d.cue
+                self._to_sink(lambda sink: sink.play(cue.audio, token=cue.token, label=u.text))
                 self.counters["spoken"] += 1
                 self.counters["words"] += u.words
                 self._record(self.clock(), "speak", token=d.cue.token, text=u.text,
@@ -286,24 +283,47 @@ class VoiceLoop:
                              audio_ready_ms=u.meta.get("audio_ready_ms"),
                              duration_s=round(d.cue.duration_s, 3), **_points(u))
             elif isinstance(d, Ended):
+                if d.how == "stalled":  # free the device for the next cue
+                    self._to_sink(lambda sink: sink.stop())
                 if d.how == "cut":
                     self.counters["speech_cut"] += 1
                 self._record(d.t, "speech_end", token=d.cue.token, text=u.text, how=d.how,
                              played_s=round(d.played_s, 3), priority=u.priority.name.lower(),
                              safety=u.is_safety, band=u.band, side=u.side, about=u.about,
                              cut_by=None if d.by is None else d.by.name.lower(),
-                             cut_by_lower_or_equal=d.by is not None and d.by <= u.priority)
+                             # cut, and not by a strictly more urgent cue (the sink, say)
+                             cut_by_lower_or_equal=d.how == "cut" and (
+                                 d.by is None or d.by <= u.priority))
             elif isinstance(d, Dropped):
                 self.counters["speech_dropped"] += 1
                 self._record(self.clock(), "speech_dropped", token=d.cue.token, text=u.text,
                              reason=d.reason, priority=u.priority.name.lower(),
                              safety=u.is_safety)
 
+    def _to_sink(self, call) -> None:
+        """`call(sink)`; a sink that raises is replaced by WAV files (and those, failing, by
+        the null sink), and the call is made on the replacement: never raised to the loop."""
+        for _ in range(3):
+            try:
+                call(self.sink)
+                return
+            except Exception as exc:  # a broken device must not take the loop down
+                self._sink_failed(exc)
+
     def _sink_failed(self, exc: Exception) -> None:
-        """The device failed: log it, and write speech to WAV files from now on."""
+        """The device failed: log it, and write speech to WAV files from now on (or, when
+        they fail too, keep the timeline on the null sink)."""
         self.counters["sink_failures"] += 1
+        if isinstance(self.sink, WavFileSink):
+            log.error("WAV sink failed: %s; speech goes nowhere now", exc)
+            self.sink = NullSink(keep=0, clock=self.clock)
+            return
         log.error("audio sink failed: %s; writing speech to WAV files instead", exc)
-        self.sink = WavFileSink(self.config.audio.wav_dir, clock=self.clock)
+        try:
+            self.sink = WavFileSink(self.config.audio.wav_dir, clock=self.clock)
+        except OSError as exc2:
+            log.error("cannot write WAV files either: %s", exc2)
+            self.sink = NullSink(keep=0, clock=self.clock)
 
     def _color_for(self, stamp: float) -> ColorFrame | None:
         tolerance = self.config.narration.color_tolerance_s

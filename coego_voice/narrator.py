@@ -57,6 +57,8 @@ RESUME_WAIT_S = 6.0  # a resume not reached within this is not said
 # the phone reports no identity for a hazard: one at the same height is the same one until
 # the robot has walked past it (the phone's warning zone, 1.6 m, and a margin)
 SAME_HAZARD_M = 2.5
+SAME_HAZARD_S = 3.0  # ... or, with no odometry (MotionEvents), for this long (2.5 m at 0.8 m/s)
+URGENT_TTL_S = 3.0  # a warning may wait behind one other (about 2 s long), not longer
 COVERAGE_HOLD_S = 1.0  # the phone's view of head height lost this long before it is said
 
 
@@ -117,6 +119,7 @@ class Narrator:
         self._motion_at: float | None = None
         self._actions: dict[str, tuple[float, str]] = {}  # hazard key -> (time, action)
         self._earcons: dict[str, float] = {}
+        self._earcon_action: dict[str, tuple[float, str]] = {}  # about -> (time, action)
         self._words: deque[tuple[float, int]] = deque()
         self._resume_since: float | None = None  # an override ended; resume cue pending
         self._coverage_since: float | None = None  # lost, not yet said
@@ -149,6 +152,8 @@ class Narrator:
         if self._resume_since is not None and now - self._resume_since > RESUME_WAIT_S:
             self._resume_since = None
             out.append(Drop("resume: the robot did not walk on at its speed"))
+        if len(self._said_about) + len(self._actions) + len(self._earcon_action) > 64:
+            self._forget(now)  # a daemon runs for hours: keep the last minute's hazards
         if self._coverage_since is not None and now - self._coverage_since >= COVERAGE_HOLD_S:
             self._coverage_since = None
             if now - self._last_coverage_cue < self.settings.blind_cooldown_s:
@@ -169,6 +174,8 @@ class Narrator:
         elif u.about.startswith("phone:") and u.action in CONTRADICTING:
             if not self.override_active:
                 return "the override ended"
+            if self.braking != (u.action == "stop"):
+                return "the robot does something else now"
         checks = {"status:coverage": self.coverage_lost, "status:blind": self.blind,
                   "status:stale": self.stale, "status:robot_lost": self.robot_lost,
                   "status:resume": not self.override_active,
@@ -206,7 +213,7 @@ class Narrator:
                 out += self._say(Utterance(
                     now, text, Priority.URGENT, hazard.hazard_id, f"urgent:{hazard.side}:{band}",
                     hazard.bearing_deg, "urgent distance", source="sentinel", about=about,
-                    action="warn", ttl_s=1.0, band=band, side=hazard.side,
+                    action="warn", ttl_s=URGENT_TTL_S, band=band, side=hazard.side,
                     meta={"point_base": hazard.point_base}))
         if self.settings.verbosity == "quiet":
             return out
@@ -278,7 +285,7 @@ class Narrator:
         kind = e.kind
         if kind in (ArbiterEventKind.OVERRIDE_ENDED, ArbiterEventKind.ESTOP_RELEASED):
             was_active = self.override_active
-            self.override_active = self.braking = self.stale = False
+            self.override_active = self.braking = self.stale = self.robot_lost = False
             if was_active:
                 self._resume_since = now  # said once the robot walks on (see _on_motion)
             return []
@@ -312,7 +319,12 @@ class Narrator:
         self.braking = e.braking
         action = "stop" if e.braking else "evade"
         about = f"phone:{e.side}:{e.band}" if e.side and e.band else "phone"
-        zone = e.kind == ArbiterEventKind.ZONE_CHANGED
+        last = self._earcon_action.get(about)
+        # brake then sidestep within moments about one hazard is one override changing zone,
+        # not two events: the zone tick, never a brake and a sidestep cue back to back
+        zone = e.kind == ArbiterEventKind.ZONE_CHANGED or (
+            last is not None and last[1] != action and now - last[0] < COHERENCE_S)
+        self._earcon_action[about] = (now, action)
         if zone:
             name = "zone"
         elif e.braking:
@@ -362,7 +374,7 @@ class Narrator:
             return [Drop("the robot sees it too: its avoidance is felt", text)]
         said = self._said_about.get(same)
         if said is not None and now - said[0] < self.settings.cooldown_s \
-                and self._odometer - said[1] < SAME_HAZARD_M and not (detailed and action):
+                and not self._passed(said, now) and not (detailed and action):
             return [Drop("this hazard was said already", text)]
         merged = self._recent(self._last_urgent, side, now)
         if action:
@@ -375,14 +387,16 @@ class Narrator:
         return self._say(Utterance(
             now, text, Priority.URGENT if human else Priority.STATUS, cache_key=cache_key,
             reason=reason, source="phone", about=about,
-            action=action if detailed and action else "warn", ttl_s=1.5, band=band,
+            action=action if detailed and action else "warn", ttl_s=URGENT_TTL_S, band=band,
             side=side, meta={"point_user": point}))
 
     def _on_motion(self, e: MotionEvent) -> list[Action]:
         """The distance walked (a hazard of the phone's is passed), and a pending resume,
         given once the robot is back near its commanded speed."""
-        if self._motion_at is not None and e.stamp > self._motion_at and math.isfinite(e.speed):
-            self._odometer += min(e.speed, 3.0) * min(e.stamp - self._motion_at, 1.0)
+        if not (math.isfinite(e.speed) and math.isfinite(e.commanded) and math.isfinite(e.stamp)):
+            return [Drop("motion with a non-finite speed or stamp")]
+        if self._motion_at is not None and e.stamp > self._motion_at:
+            self._odometer += min(max(e.speed, 0.0), 3.0) * min(e.stamp - self._motion_at, 1.0)
         self._motion_at = e.stamp
         if self._resume_since is None or self.override_active:
             return []
@@ -436,6 +450,20 @@ class Narrator:
         return []
 
     # -- bookkeeping --------------------------------------------------------------------------
+    def _passed(self, said: tuple[float, float], now: float) -> bool:
+        """Has the pair walked past what was said at `said` (time, odometer)? By the distance
+        walked where the robot's motion is known, by time where it is not (a voice node
+        without odometry)."""
+        if self._motion_at is None:
+            return now - said[0] >= SAME_HAZARD_S
+        return self._odometer - said[1] >= SAME_HAZARD_M
+
+    def _forget(self, now: float) -> None:
+        horizon = max(self.settings.cooldown_s, COHERENCE_S)
+        for table in (self._said_about, self._actions, self._earcon_action, self._spoken):
+            for key in [k for k, v in table.items() if now - v[0] > horizon]:
+                del table[key]
+
     def _recent(self, last: tuple[float, str] | None, side: str, now: float) -> bool:
         return last is not None and last[1] == side and now - last[0] <= MERGE_WINDOW_S
 

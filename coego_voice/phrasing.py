@@ -162,7 +162,7 @@ def urgent_text(side: str, band: str) -> str:
     says where, not what the robot does (an earcon says that, and the handle): the robot may
     walk on under it, so "stop" could contradict it. Short: a walker hears it in 1.5 s."""
     where = "ahead" if side == "ahead" else f"on your {side}"
-    height = {"legs": "Low", "torso": "Waist-height", "head": "Head-height"}[band]
+    height = {"legs": "Low", "torso": "Waist-height", "head": "Head-height"}.get(band, "An")
     return f"{height} obstacle {where}."
 
 
@@ -173,7 +173,7 @@ def override_text(braking: bool, side: str, band: str) -> str:
     """What the robot does and why: 'Stopping: obstacle at head height, ahead.'"""
     where = "ahead" if side == "ahead" else f"on your {side}"
     action = "Stopping" if braking else "Stepping around"
-    return f"{action}: obstacle at {_BAND_WORDS[band]}, {where}."
+    return f"{action}: obstacle at {_BAND_WORDS.get(band, 'body height')}, {where}."
 
 
 def urgent_cache_keys() -> dict[str, str]:

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
+import re
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
@@ -42,6 +44,8 @@ log = logging.getLogger(__name__)
 
 MAX_TEXT = 200  # characters: a cue longer than this is not a cue
 MAX_REPLAYS = 1  # a cut safety cue is said again at most this many times
+MAX_QUEUE = 16  # cues waiting; beyond, the least urgent and oldest is dropped
+MAX_TTL_S = 30.0
 
 
 @dataclass
@@ -105,6 +109,14 @@ def _always_valid(utterance: Utterance) -> str | None:
     return None
 
 
+def _ttl(ttl_s) -> float:
+    """A cue's time to live, made sane: a NaN, infinite or absurd one must not keep it
+    queued forever."""
+    if not isinstance(ttl_s, (int, float)) or not math.isfinite(ttl_s) or ttl_s <= 0:
+        return 3.0
+    return min(float(ttl_s), MAX_TTL_S)
+
+
 @dataclass
 class SchedulerCounters:
     started: int = 0
@@ -140,7 +152,7 @@ class SpeechScheduler:
         cue = Cue(next(self._tokens), utterance, audio, now)
         problem = self._malformed(utterance, audio)
         if problem:
-            log.error("speech cue rejected: %s (%r)", problem, utterance.text[:60])
+            log.error("speech cue rejected: %s (%s)", problem, repr(utterance.text)[:60])
             self.counters.rejected += 1
             return [self._drop(cue, problem)]
         out: list[Decision] = []
@@ -150,6 +162,8 @@ class SpeechScheduler:
                 and playing.utterance.priority >= utterance.priority:
             return [self._drop(cue, "the same cue is playing")]
         for old in [c for c in self.queue if c.utterance.key == utterance.key]:
+            if old.utterance.priority > utterance.priority:  # never by a less urgent one
+                return [self._drop(cue, "a more urgent cue with the same key is queued")]
             self.queue.remove(old)
             out.append(self._drop(old, "replaced by a newer cue with the same key"))
         out += self._stall_check(now)
@@ -158,19 +172,25 @@ class SpeechScheduler:
             out += self._start(cue, now, cut=playing)
         else:
             self.queue.append(cue)
+            if len(self.queue) > MAX_QUEUE:
+                least = min(self.queue, key=lambda c: (c.utterance.priority, c.order))
+                self.queue.remove(least)
+                out.append(self._drop(least, "the queue is full"))
             out += self.update()
         return out
 
     def playback(self, events: Iterable[PlaybackEvent]) -> list[Decision]:
-        """What the sink reports; the end of the playing cue frees the speaker."""
+        """What the sink reports; the end of the playing cue frees the speaker (a cut the
+        sink made itself, a device closing or bad audio, ends it too, not heard whole)."""
         out: list[Decision] = []
+        now = self.clock()
         for e in events:
             playing = self.playing
-            if playing is not None and e.token == playing.token and e.kind == "ended":
+            if playing is not None and e.token == playing.token and e.kind in ("ended", "cut"):
                 self.playing = None
-                self._last_end = e.t
+                self._last_end = min(e.t, now)
                 self.counters.ended += 1
-                out.append(Ended(playing, e.t, e.played_s, "ended"))
+                out.append(Ended(playing, self._last_end, e.played_s, e.kind))
         return out + self.update()
 
     def update(self) -> list[Decision]:
@@ -178,9 +198,10 @@ class SpeechScheduler:
         now = self.clock()
         out = self._stall_check(now)
         for cue in list(self.queue):
-            if now - cue.submitted > cue.utterance.ttl_s:
+            ttl = _ttl(cue.utterance.ttl_s)
+            if now - cue.submitted > ttl:
                 self.queue.remove(cue)
-                out.append(self._drop(cue, f"not started within its {cue.utterance.ttl_s:g} s"))
+                out.append(self._drop(cue, f"not started within its {ttl:g} s"))
         while self.playing is None and self.queue:
             cue = max(self.queue, key=lambda c: (c.utterance.priority, -c.order))
             if not cue.utterance.is_safety and now < self._last_end + self.gap_s:
@@ -238,6 +259,6 @@ class SpeechScheduler:
 
     def _drop(self, cue: Cue, reason: str) -> Dropped:
         self.counters.dropped += 1
-        key = reason.split(":")[0]
+        key = re.split(r"[:(0-9]", reason)[0].strip()  # a bounded set of reasons
         self.counters.by_reason[key] = self.counters.by_reason.get(key, 0) + 1
         return Dropped(cue, reason)

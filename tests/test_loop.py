@@ -219,3 +219,12 @@ def test_arbiter_hook_keeps_speech_coherent():
     loop = VoiceLoop.for_tests(clock=clock)
     records = loop.on_arbiter(ArbiterEvent(0.0, ArbiterEventKind.ESTOP))
     assert spoken(records) == ["Emergency stop."] and loop.narrator.braking
+
+
+def test_a_broken_sink_whose_wav_fallback_fails_too_never_raises_into_the_loop():
+    clock = Clock()
+    config = load_config(None, {"audio": {"wav_dir": "/proc/coego-nowhere"}})
+    loop = VoiceLoop.for_tests(config, sink=BrokenSink(clock=clock), clock=clock)
+    records = loop.on_arbiter(ArbiterEvent(0.0, ArbiterEventKind.ESTOP))
+    assert spoken(records) == ["Emergency stop."] and loop.counters["sink_failures"] >= 1
+    assert isinstance(loop.sink, NullSink)

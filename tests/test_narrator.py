@@ -171,7 +171,7 @@ def test_motion_gets_earcons_and_body_height_hazards_words_the_first_time():
     assert spoken(acts) == ["Head-height obstacle on your left."]  # where; the earcon: what
     assert [a.utterance.priority for a in acts if not a.utterance.earcon] == [Priority.URGENT]
     n.handle(ArbiterEvent(0, ArbiterEventKind.OVERRIDE_ENDED))
-    clock.t += 5
+    clock.t += 2  # no odometry here: within 3 s it is the same hazard
     acts = n.handle(override(False, "left", "head"))  # the same hazard again: an earcon only
     assert earcons(acts) == ["evade_right"] and spoken(acts) == []
     clock.t += 0.3
@@ -224,8 +224,8 @@ def test_two_cues_about_one_hazard_never_name_different_actions_within_two_secon
     assert spoken(n.handle(override(False, "right", "legs"))) == [
         "Stepping around: obstacle at leg height, on your right."]
     clock.t += 0.1
-    acts = n.handle(override(True, "right", "legs"))
-    assert spoken(acts) == [] and earcons(acts) == ["brake"]
+    acts = n.handle(override(True, "right", "legs"))  # one override changing zone: a tick
+    assert spoken(acts) == [] and earcons(acts) == ["zone"]
     assert any("contradict" in a.reason for a in acts if isinstance(a, Drop))
     clock.t += 2.5
     assert spoken(n.handle(override(True, "right", "legs")))
@@ -318,3 +318,39 @@ def test_one_hazard_whose_side_flips_as_the_pair_nears_it_is_said_once():
     clock.t += 0.2
     assert spoken(n.handle(PhoneHazardEvent(0, "right", "head", 1.3, (1.3, -0.2, 1.7)))) == []
     assert spoken(n.handle(PhoneHazardEvent(0, "right", "torso", 1.3, (1.3, -0.2, 1.2))))
+
+
+def test_without_odometry_a_hazard_at_the_same_height_is_new_after_a_few_seconds():
+    n, clock = make()
+    assert spoken(n.handle(PhoneHazardEvent(0, "left", "head", 1.4, (1.3, 0.4, 1.7))))
+    clock.t += 30  # a voice node has no odometry: a lamp 30 s later is another lamp
+    assert spoken(n.handle(PhoneHazardEvent(0, "right", "head", 1.4, (1.3, -0.4, 1.7))))
+
+
+def test_bad_motion_and_unknown_bands_are_dropped_not_raised():
+    n, clock = make()
+    n.handle(override(True, "ahead", "legs"))
+    n.handle(ArbiterEvent(0, ArbiterEventKind.OVERRIDE_ENDED))
+    for speed, commanded in ((float("nan"), 1.0), (0.0, float("nan")), (float("inf"), 1.0)):
+        assert kinds(n.handle(MotionEvent(clock.t, speed, commanded))) == ["Drop"]
+    clock.t += 3
+    acts = n.handle(override(True, "left", "feet"))  # a band from the wire we do not know
+    assert earcons(acts) == ["brake"]
+    assert spoken(n.handle(PhoneHazardEvent(0, "left", "torso", 1.0, (1.0, 0.3, 1.1))))
+
+
+def test_the_robot_lost_warning_is_said_again_after_the_robot_came_back():
+    n, clock = make()
+    assert spoken(n.handle(ArbiterEvent(0, ArbiterEventKind.ROBOT_LOST)))
+    assert spoken(n.handle(ArbiterEvent(0, ArbiterEventKind.ROBOT_LOST))) == []
+    n.handle(ArbiterEvent(0, ArbiterEventKind.ROBOT_BACK))
+    clock.t += 100
+    assert spoken(n.handle(ArbiterEvent(0, ArbiterEventKind.ROBOT_LOST)))
+
+
+def test_a_queued_action_cue_the_robot_no_longer_does_is_not_said():
+    n, clock = make(verbosity="detailed")
+    (stop,) = [a for a in n.handle(override(True, "left", "head")) if not a.utterance.earcon]
+    assert n.still_holds(stop.utterance) is None
+    n.handle(override(False, "left", "head", ArbiterEventKind.ZONE_CHANGED))  # now evading
+    assert "something else" in n.still_holds(stop.utterance)

@@ -157,3 +157,30 @@ def test_the_same_cue_again_while_it_plays_is_dropped_but_a_new_one_of_its_key_w
     rig.submit("Walk beside me.", priority=Priority.STATUS, key="formation", ttl_s=5)
     rig.run(2.5)
     assert rig.said() == ["Step in behind me.", "Walk beside me."]
+
+
+def test_a_less_urgent_cue_never_replaces_a_queued_safety_cue_and_the_queue_is_bounded():
+    rig = Rig()
+    rig.submit("long", seconds=5.0, priority=Priority.URGENT)
+    rig.submit("Camera lost.", priority=Priority.SAFETY, key="status:stale", ttl_s=20)
+    (d,) = rig.submit("a description", key="status:stale", ttl_s=20)
+    assert isinstance(d, Dropped) and "more urgent" in d.reason
+    for k in range(40):
+        rig.submit(f"cue {k}", ttl_s=float("nan"), key=f"k{k}")
+    assert len(rig.s.queue) <= 16
+    rig.run(40.0)  # a NaN time to live is a sane one: nothing stays queued forever
+    assert rig.s.queue == [] and "Camera lost." in rig.said()
+    assert len(rig.s.counters.by_reason) < 6
+
+
+def test_a_cut_the_sink_makes_itself_ends_the_cue_at_once():
+    from coego_voice.audio import PlaybackEvent
+
+    clock = Clock()
+    s = SpeechScheduler(clock, gap_s=0.0)
+    (start,) = s.submit(cue("coverage", Priority.SAFETY), audio(2.0))
+    s.submit(cue("next", Priority.STATUS, ttl_s=10), audio(0.5))
+    clock.t = 0.3
+    ended, nxt = s.playback([PlaybackEvent(start.cue.token, "cut", 0.3, 0.3)])
+    assert isinstance(ended, Ended) and ended.how == "cut" and not ended.heard
+    assert isinstance(nxt, Start) and nxt.cue.utterance.text == "next"

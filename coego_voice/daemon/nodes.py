@@ -371,6 +371,8 @@ class VoiceNode(Node):
                                               "dog node silent"))
             self.notes.append("dog node silent")
         elif not gone and self.robot_gone:
+            self.loop.on_arbiter(ArbiterEvent(now, ArbiterEventKind.ROBOT_BACK, False,
+                                              "dog node heard again"))
             self.notes.append("dog node back")
         self.robot_gone = gone
 
