@@ -116,7 +116,6 @@ def bench_narration(repeat: int = 2000) -> dict:
     import numpy as np
 
     from coego_voice.audio import Audio, NullSink
-    from coego_voice.config import load_config
     from coego_voice.loop import VoiceLoop
     from coego_voice.messages import ArbiterEvent, ArbiterEventKind, Priority, Utterance
     from coego_voice.scheduler import SpeechScheduler

@@ -269,8 +269,8 @@ class VoiceLoop:
         for d in decisions:
             u = d.cue.utterance
             if isinstance(d, Start):
-                cue = d.cue
-                self._to_sink(lambda sink: sink.play(cue.audio, token=cue.token, label=u.text))
+                self._to_sink(lambda sink, c=d.cue: sink.play(c.audio, token=c.token,
+                                                              label=c.utterance.text))
                 self.counters["spoken"] += 1
                 self.counters["words"] += u.words
                 self._record(self.clock(), "speak", token=d.cue.token, text=u.text,

@@ -25,7 +25,8 @@ Coherence: two cues about one hazard never name different actions within `COHERE
 Example:
     >>> n = Narrator(NarrationSettings(), SentinelConfig(), clock=lambda: 0.0)
     >>> hazard = HazardEvent(0.0, 1, True, 0.5, (0.5, 0.0, 1.6), 0.0, 1.6, 0.9, 900, (0, 0))
-    >>> [(type(a).__name__, getattr(getattr(a, "utterance", None), "text", "")) for a in n.handle(hazard)]
+    >>> acts = n.handle(hazard)
+    >>> [(type(a).__name__, getattr(getattr(a, "utterance", None), "text", "")) for a in acts]
     [('Speak', 'Head-height obstacle ahead.'), ('RequestDescription', '')]
 """
 
@@ -218,7 +219,8 @@ class Narrator:
         if self.settings.verbosity == "quiet":
             return out
         described_at = self._described.get(hazard.hazard_id)
-        if described_at is not None and hazard.distance >= described_at * self.settings.closer_factor:
+        closer = self.settings.closer_factor
+        if described_at is not None and hazard.distance >= described_at * closer:
             return out  # already described and not markedly closer
         if self._in_flight is not None:
             return out

@@ -19,7 +19,8 @@ Example:
     >>> t = [0.0]
     >>> s = SpeechScheduler(clock=lambda: t[0])
     >>> tone = Audio(np.zeros(22050, np.int16), 22050)   # one second
-    >>> [type(d).__name__ for d in s.submit(Utterance(0.0, "Chair ahead.", Priority.DESCRIPTION), tone)]
+    >>> chair = Utterance(0.0, "Chair ahead.", Priority.DESCRIPTION)
+    >>> [type(d).__name__ for d in s.submit(chair, tone)]
     ['Start']
     >>> [type(d).__name__ for d in s.submit(Utterance(0.0, "Stop.", Priority.URGENT), tone)]
     ['Ended', 'Start']

@@ -306,7 +306,7 @@ def test_a_body_height_hazard_the_phone_sees_is_said_once_with_or_without_an_ove
     assert earcons(acts) == ["brake"] and spoken(acts) == []
     assert n.handle(PhoneHazardEvent(0, "left", "legs", 1.0, (1.0, 0.4, 0.3))) == []
     # walked past it: one on the same side at the same height is a new one
-    for k in range(40):
+    for _ in range(40):
         clock.t += 0.1
         n.handle(MotionEvent(clock.t, 0.8, 0.8))
     assert spoken(n.handle(PhoneHazardEvent(0, "left", "head", 1.4, (1.3, 0.4, 1.7))))

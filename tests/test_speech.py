@@ -67,7 +67,8 @@ def test_auto_sink_falls_back_to_wav_without_an_audio_device(tmp_path, monkeypat
     def no_device():
         raise audio_mod.AudioUnavailable("no audio output device: Error querying device -1")
 
-    monkeypatch.setattr(sounddevice_sink.SoundDeviceSink, "__init__", lambda self, **kw: no_device())
+    monkeypatch.setattr(sounddevice_sink.SoundDeviceSink, "__init__",
+                        lambda self, **kw: no_device())
     sink = make_sink("auto", tmp_path)
     assert isinstance(sink, WavFileSink)
     assert "writing speech to WAV" in caplog.text

@@ -81,7 +81,8 @@ def contradictions(starts: list[dict]) -> int:
     COHERENCE_S."""
     acts = [(r["t"], r["about"], r["action"]) for r in starts
             if r.get("about") and r.get("action") in CONTRADICTING]
-    return sum(1 for i, (t, about, action) in enumerate(acts) for t2, about2, action2 in acts[i + 1:]
+    return sum(1 for i, (t, about, action) in enumerate(acts)
+               for t2, about2, action2 in acts[i + 1:]
                if about2 == about and action2 != action and t2 - t < COHERENCE_S)
 
 
