@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import os
 import string
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+try:  # Python 3.11+; the robot's Python is 3.10
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 ALLOWED_VARIABLES = frozenset({"distance", "side", "height"})
 
