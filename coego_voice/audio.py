@@ -161,11 +161,6 @@ class ClockedSink(AudioSink):
         out, self._events = self._events, []
         return out
 
-    @property
-    def busy(self) -> bool:
-        self._settle(self.clock())
-        return self._current is not None
-
     def _settle(self, now: float) -> None:
         if self._current is not None:
             token, start, duration = self._current

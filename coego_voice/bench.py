@@ -121,20 +121,18 @@ def bench_narration(repeat: int = 2000) -> dict:
     from coego_voice.scheduler import SpeechScheduler
 
     second = Audio(np.zeros(22050, np.int16), 22050)
-    scheduler = SpeechScheduler(clock=lambda: 0.0)
-    scheduler.submit(Utterance(0.0, "Chair, one metre ahead.", Priority.DESCRIPTION), second)
     cues = [Utterance(0.0, f"Cue {k}.", Priority(1 + k % 3), key=f"k{k % 4}", ttl_s=1e9)
             for k in range(8)]
     times = []
     for i in range(repeat):
-        cue = cues[i % len(cues)]
+        if i % len(cues) == 0:  # a fresh speaker: a description playing, nothing queued
+            scheduler = SpeechScheduler(clock=lambda: 0.0)
+            scheduler.submit(Utterance(0.0, "Chair, one metre ahead.", Priority.DESCRIPTION),
+                             second)
+        cue = cues[i % len(cues)]  # queued, replacing, or barging in, in turn
         t0 = time.perf_counter()
         scheduler.submit(cue, second)
         times.append(time.perf_counter() - t0)
-        if scheduler.playing is not None and scheduler.playing.utterance.priority > 1:
-            scheduler.playback([])  # keep a description playing and a short queue
-            scheduler.playing = None
-            scheduler.submit(Utterance(0.0, "Chair ahead.", Priority.DESCRIPTION), second)
     out = {"scheduler_us": statistics.median(times) * 1e6}
     t = [0.0]
     loop = VoiceLoop.for_tests(clock=lambda: t[0], sink=NullSink(clock=lambda: t[0]))
