@@ -1,10 +1,11 @@
 """The message bus: topics carrying encoded `wire` messages between nodes.
 
 `LocalBus` (one process, the default) delivers on the publisher's thread; `ZenohBus` rides on
-Eclipse Zenoh across processes and devices: the dog a router (it routes between the peers
-that connect to it, so no path depends on the peers meshing), the others peers, one-shot
-tools clients; endpoints from config, multicast scouting off unless asked, user/password
-authentication and, through a Zenoh JSON5 file, TLS and access control. A subscriber's
+Eclipse Zenoh across processes and devices as a star: the dog a router, every other node a
+client of it. A router always forwards between its clients, where peers joined through it
+depend on gossip linking them, which was seen to fail for a whole run. Endpoints from config,
+multicast scouting off unless asked, user/password authentication and, through a Zenoh JSON5
+file, TLS and access control. A subscriber's
 callback must be quick and must not raise: nodes queue what they receive and handle it on
 their own loop thread.
 
@@ -193,7 +194,7 @@ class BusConfig(Schema):
 
     type: Literal["local", "zenoh"] = "local"
     prefix: Annotated[str, Meta(pattern=r"[^/]")] = "coego"
-    mode: Literal["peer", "router", "client"] = "peer"  # router: the hub (the dog)
+    mode: Literal["client", "router", "peer"] = "client"  # router: the hub (the dog)
     listen: list[Endpoint] = field(default_factory=list)  # e.g. ["tcp/0.0.0.0:7447"]
     connect: list[Endpoint] = field(default_factory=list)  # e.g. ["tcp/192.168.123.18:7447"]
     multicast_scouting: bool = False
@@ -203,17 +204,25 @@ class BusConfig(Schema):
     zenoh_config: str = ""  # a Zenoh JSON5 file (TLS, access control), applied first
     key_file: str = ""  # shared secret: messages are HMAC-tagged and checked
     max_age_s: Annotated[float, Meta(gt=0, le=60)] = 0.5  # a message later than this is stale
+    # how long a client waits at start-up for the node it connects to (the dog) to answer
+    connect_timeout_s: Annotated[float, Meta(gt=0, le=3600)] = 30.0
 
     def rules(self) -> None:
+        if self.type == "zenoh" and self.mode == "client":
+            require(not self.listen, "bus.listen",
+                    'a client does not listen: set [bus] mode = "router" on the node others '
+                    'connect to (the dog), or remove listen')
+            require(self.connect != [] or self.multicast_scouting, "bus.connect",
+                    "a client needs the endpoint of the node it connects to (the dog): set "
+                    "[bus] connect, or multicast_scouting = true")
         for name in ("dictionary_file", "zenoh_config", "key_file"):
             path = getattr(self, name)
             require(not path or Path(path).is_file(), f"bus.{name}", f"no such file: {path}")
 
     def as_client(self) -> BusConfig:
         """The same bus for a one-shot tool (`coego status`, `coego intent`): a client of the
-        node it connects to, which routes every peer's messages to it in one hop, where a peer
-        would hear only the nodes it had meshed with. The dog's own config has no `connect`:
-        its `listen` endpoints are reached on this host."""
+        node it connects to, which routes every node's messages to it in one hop. The dog's
+        own config has no `connect`: its `listen` endpoints are reached on this host."""
         connect = self.connect or [local_endpoint(e) for e in self.listen]
         require(connect != [] or self.multicast_scouting, "bus.connect",
                 "a client needs an endpoint to connect to: set [bus] connect (or listen, on "
@@ -255,10 +264,19 @@ class ZenohBus(Bus):
                               "pip install 'coego[zenoh]'") from None
         self.cfg = cfg
         conf = zenoh_config(cfg)
+        if cfg.mode == "client":
+            log.info("bus: connecting to %s (waiting up to %.0f s)",
+                     ", ".join(cfg.connect) or "a scouted router", cfg.connect_timeout_s)
         try:
             self.session = zenoh.open(conf)
         except Exception as exc:  # zenoh.ZError: a port in use, a bad certificate path, ...
-            raise ConfigError(f"bus: cannot open the Zenoh session ({exc}); check "
+            first = str(exc).split(" at ")[0]  # Rust's source location is noise to a user
+            if cfg.mode == "client" and "Unable to connect" in first:
+                raise ConfigError(
+                    f"bus: no answer from {', '.join(cfg.connect) or 'a scouted router'} within "
+                    f"{cfg.connect_timeout_s:g} s: is the dog's node running and reachable? "
+                    f"(check [bus] connect, its credentials and zenoh_config)") from None
+            raise ConfigError(f"bus: cannot open the Zenoh session ({first}); check "
                               f"[bus] listen/connect and zenoh_config") from None
         self._publishers: dict[str, object] = {}
         self._subscribers: list[object] = []
@@ -298,6 +316,8 @@ def zenoh_config(cfg: BusConfig):
         conf.insert_json5("listen/endpoints", json.dumps(cfg.listen))
     if cfg.connect:
         conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    if cfg.mode == "client":  # wait for the router rather than fail at once (Zenoh's default)
+        conf.insert_json5("connect/timeout_ms", json.dumps(round(cfg.connect_timeout_s * 1000)))
     auth: dict = {}
     if cfg.user:
         password = os.environ.get(cfg.password_env, "")

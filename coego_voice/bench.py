@@ -341,7 +341,7 @@ def bench_zenoh(trials: int = 300) -> dict:
     room.write_text(json.dumps({"name": "room", "start": [0.6, 0.0, 0.0], "goal": [7.0, 0.0],
                                 "solids": []}))
     cfg = load_daemon_config(None, {
-        "bus": {"type": "zenoh", "listen": [endpoint]},
+        "bus": {"type": "zenoh", "mode": "router", "listen": [endpoint]},
         "robot_camera": {"type": "sim", "scene": str(room), "rate_hz": 15.0},
         "health": {"file": ""}})
     # ConfigError: no Eclipse Zenoh installed, or a session it cannot open

@@ -193,9 +193,71 @@ def test_a_one_shot_tool_is_a_client_of_the_node_it_reaches():
                                        "tcp/10.0.0.2:7449"]
     assert dog.as_client().listen == [] and dog.as_client().mode == "client"
     with pytest.raises(ConfigError, match="a client needs an endpoint"):
-        BusConfig(type="zenoh").as_client()
-    with pytest.raises(ConfigError, match="bus.mode: must be one of .peer., .router., .client."):
+        BusConfig(type="zenoh", mode="peer").as_client()
+    with pytest.raises(ConfigError, match="bus.mode: must be one of .client., .router., .peer."):
         BusConfig(mode="hub")
+
+
+def test_a_node_is_a_client_by_default_and_a_client_neither_listens_nor_goes_nowhere():
+    assert BusConfig(type="zenoh", connect=["tcp/10.0.0.2:7447"]).mode == "client"
+    with pytest.raises(ConfigError, match='bus.listen: a client does not listen: set .bus. '
+                                          'mode = "router"'):
+        BusConfig(type="zenoh", listen=["tcp/0.0.0.0:7447"])
+    with pytest.raises(ConfigError, match="bus.connect: a client needs the endpoint"):
+        BusConfig(type="zenoh")
+    assert BusConfig(type="zenoh", multicast_scouting=True).mode == "client"
+    assert BusConfig().type == "local"  # the in-process bus: no endpoint needed
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_client_with_nobody_to_reach_says_so_once_its_wait_is_over():
+    pytest.importorskip("zenoh")
+    from coego_nav.bus import ZenohBus
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with pytest.raises(ConfigError, match=r"bus: no answer from tcp/127\.0\.0\.1:\d+ within "
+                                          r"0\.3 s: is the dog's node running"):
+        ZenohBus(BusConfig(type="zenoh", connect=[endpoint], connect_timeout_s=0.3))
+
+
+def test_a_client_started_before_the_dog_waits_for_it_and_then_hears_it():
+    """The phone's nodes may come up first: the client's open waits for the router (up to
+    connect_timeout_s) instead of failing, and a message then crosses."""
+    pytest.importorskip("zenoh")
+    import threading
+    import time
+
+    from coego_nav.bus import ZenohBus
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    routers: list = []
+    starter = threading.Timer(1.0, lambda: routers.append(
+        ZenohBus(BusConfig(type="zenoh", mode="router", listen=[endpoint]))))
+    starter.start()
+    t0 = time.monotonic()
+    phone = ZenohBus(BusConfig(type="zenoh", connect=[endpoint], connect_timeout_s=20))
+    waited = time.monotonic() - t0
+    starter.join()
+    try:
+        assert waited >= 0.9 and routers  # it waited for the router, then opened
+        got: list[bytes] = []
+        routers[0].subscribe("coego/**", lambda topic, data: got.append(data))
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:
+            phone.publish("coego/health/human", b"up")
+            time.sleep(0.05)
+        assert got and got[0] == b"up"
+    finally:
+        phone.close()
+        for router in routers:
+            router.close()
 
 
 def test_zenoh_session_that_cannot_open_is_a_config_error():
@@ -209,7 +271,8 @@ def test_zenoh_session_that_cannot_open_is_a_config_error():
         taken.listen()
         port = taken.getsockname()[1]
         with pytest.raises(ConfigError, match="cannot open the Zenoh session"):
-            ZenohBus(BusConfig(type="zenoh", listen=[f"tcp/127.0.0.1:{port}"]))
+            ZenohBus(BusConfig(type="zenoh", mode="router",
+                                listen=[f"tcp/127.0.0.1:{port}"]))
 
 
 def test_a_forged_stamp_seq_or_boot_does_not_mute_the_honest_messages_after_it():

@@ -1,7 +1,8 @@
 """The nodes as separate processes over Zenoh on loopback (127.0.0.1 only), bounded in time.
 
 The dog node drives the fake Go2 SDK (tests/fakes, on its PYTHONPATH), which logs every
-SportClient call to a file; the test watches the bus as an authenticated peer of its own.
+SportClient call to a file; the dog is the router, the other nodes and the test's observer
+(authenticated, on the bus like them) its clients.
 One scenario, in order: APF drives -> a forged brake is ignored (unauthenticated: never
 delivered; authenticated but unsigned: counted) -> the human node's brake stops the robot ->
 `coego status` reads every node's health over the bus -> killing the human node mid-brake
@@ -82,7 +83,7 @@ key_file = "{self.folder / 'bus.key'}"
         return daemon_toml(sub, bus=bus, robot='type = "go2"\ninterface = "lo"',
                            health_file=str(sub / "health-{node}.json"))
 
-    def start(self, role: str) -> None:
+    def start(self, role: str, *extra: str) -> None:
         env = {**os.environ, "PYTHONPATH": f"{FAKES}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
                "COEGO_FAKE_SDK_LOG": str(self.sdk_log),
                "COEGO_BUS_PASSWORD": PASSWORDS[role]}
@@ -90,7 +91,7 @@ key_file = "{self.folder / 'bus.key'}"
         self.procs[role] = subprocess.Popen(
             [sys.executable, "-m", "coego_voice.cli", "node", role, "--config",
              str(self.config(role)), "--tts", "fake", "--sink", "null", "--log-level",
-             "warning"], env=env, stdout=log, stderr=subprocess.STDOUT)
+             "warning", *extra], env=env, stdout=log, stderr=subprocess.STDOUT)
 
     def observe(self) -> None:
         os.environ["COEGO_TEST_OBSERVER_PW"] = PASSWORDS["observer"]
@@ -137,7 +138,7 @@ def rig(tmp_path_factory):
     rig = Rig(tmp_path_factory.mktemp("zenoh"))
     rig.start("dog")
     rig.observe()
-    rig.start("voice")
+    rig.start("voice", "--record", str(rig.folder / "voice.mcap"))
     yield rig
     rig.close()
 
@@ -243,8 +244,18 @@ def test_sigterm_on_the_dog_sends_stopmove_and_the_user_is_told(rig):
     assert dog.wait(timeout=15) == 0
     calls = rig.sport_calls()
     assert calls[-1]["call"] == "StopMove", calls[-3:]
-    wait_for(lambda: "Stop. The robot is not responding." in rig.said, 10,
-             "the voice node to announce the silent dog")
+    # with the router gone the observer hears nobody: the voice node's own recording (its
+    # session delivers its narration to its recorder) shows what it said
+    wait_for(lambda: "Stop. The robot is not responding." in recorded_narration(
+        rig.folder / "voice.mcap"), 15, "the voice node to announce the silent dog")
+
+
+def recorded_narration(path: Path) -> list[str]:
+    from coego_nav.sources.mcap import read_json_messages
+
+    if not path.exists():
+        return []
+    return [msg["text"] for _, _, msg in read_json_messages(path, ["coego/narration"])]
 
 
 def test_the_example_acl_lets_only_the_phone_brake(tmp_path):
@@ -264,7 +275,7 @@ def test_the_example_acl_lets_only_the_phone_brake(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     os.environ.update(COEGO_PW_DOG="d-pw", COEGO_PW_HUMAN="h-pw", COEGO_PW_VOICE="v-pw")
     cfg = load_daemon_config(daemon_toml(tmp_path), {"bus": {
-        "type": "zenoh", "listen": [endpoint], "user": "dog", "password_env": "COEGO_PW_DOG",
+        "type": "zenoh", "mode": "router", "listen": [endpoint], "user": "dog", "password_env": "COEGO_PW_DOG",
         "dictionary_file": str(users), "zenoh_config": str(acl)}})
     dog_bus = ZenohBus(cfg.bus)
     dog = DogNode(cfg, dog_bus, make_source(cfg.robot_camera, "robot"), DryRunRobot())
@@ -349,7 +360,7 @@ def test_mutual_tls_refuses_a_session_without_a_certificate(tmp_path):
     for node in ("dog", "human"):
         (tmp_path / f"{node}.json5").write_text(example.replace("dog", node))
     endpoint = f"tls/localhost:{free_port()}"
-    dog = ZenohBus(BusConfig(type="zenoh", listen=[endpoint],
+    dog = ZenohBus(BusConfig(type="zenoh", mode="router", listen=[endpoint],
                              zenoh_config=str(tmp_path / "dog.json5")))
     got = []
     dog.subscribe("coego/**", lambda topic, data: got.append(data))

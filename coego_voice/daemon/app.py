@@ -194,7 +194,7 @@ def status_main(argv=None) -> int:
     parser.add_argument("--wait", type=float, default=10.0,
                         help="longest to listen on the bus, in seconds; it returns as soon as "
                              "every node (dog, human, voice) has reported (default 10: a client "
-                             "that has just joined can take several seconds to hear a busy peer)")
+                             "that has just joined can take several seconds to hear a busy node)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
     if not (math.isfinite(args.wait) and args.wait >= 0):
