@@ -110,7 +110,9 @@ class NarrationSettings(Schema):
     # descriptions, at most: with the safety cues, under the 45 words a minute a walker
     # can follow while listening to the street
     max_words_per_minute: Positive = 30.0
-    description_deadline_s: Delay = 2.5
+    # a description not back by then is dropped: the trigger's 1.2 m at 0.8 m/s is 1.5 s to
+    # the obstacle, and the measured 24-token describe took 0.97 s (max 1.12 s) beside the loop
+    description_deadline_s: Delay = 1.5
     color_tolerance_s: Delay = 0.1
     blind_cooldown_s: Delay = 15.0
     speak_clear: bool = False
@@ -131,7 +133,10 @@ class VLMConfig(Schema):
     path: str = ""  # explicit weights folder, overrides the registry lookup
     prompt: str = "paper"
     max_new_tokens: Annotated[int, Meta(ge=1, le=256)] = 24
-    timeout_s: Duration = 2.0
+    # the worker is given up on after this: the int8 SmolVLM-256M stand-in's 24-token describe
+    # took 0.97 s median, 1.12 s max, beside the dog's loop on 2 cores (coego bench --vlm);
+    # 1.5 s is that max with the machine's +-20% run-to-run spread and some to spare
+    timeout_s: Duration = 1.5
     quantize_int8: bool = True
     # how much lower than the control loop the describer's threads run (Linux nice): the CPU
     # goes to the loop first (coego bench --vlm, loop_p99_during_vlm_ms)

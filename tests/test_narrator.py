@@ -249,7 +249,7 @@ def test_resume_waits_until_the_robot_walks_at_its_speed_again():
 
 
 def test_braking_robot_never_says_clear():
-    n, clock = make(speak_clear=True)
+    n, clock = make(speak_clear=True, description_deadline_s=3.0)  # the 2.2 s below in time
     n.handle(hazard(hid=1))
     n.handle(ArbiterEvent(0, ArbiterEventKind.OVERRIDE_STARTED, braking=True))
     assert spoken(n.handle(ClearEvent(0, 1, 0.9))) == []

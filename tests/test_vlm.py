@@ -129,3 +129,56 @@ def test_broken_manifest_names_file_and_field(tmp_path):
         load_manifest(bad)
     with pytest.raises(ManifestError, match="unknown model"):
         get_spec("gpt-17")
+
+
+def test_the_exported_encoder_is_the_models_on_a_whole_image_and_refuses_a_padded_one(
+        tiny, tiny_onnx):
+    """Ours has no mask input (patch i at position i, no attention mask): equal to
+    `get_image_features` on the processor's whole image, and a padded one is refused."""
+    import torch
+
+    from coego_voice.vlm.hf import TransformersDescriber
+    from coego_voice.vlm.onnx import OnnxDescriber
+    from coego_voice.vlm.base import processor_inputs
+
+    ref = TransformersDescriber(tiny, max_new_tokens=2)
+    onnx = OnnxDescriber(tiny_onnx, variant="fp32", max_new_tokens=2)
+    assert not onnx.vision_takes_mask
+    inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
+    assert inputs["pixel_attention_mask"].all()  # unsplit: always a whole image
+    got = onnx.vision.run(None, onnx._vision_feeds(inputs))[0]
+    with torch.inference_mode():
+        want = ref.model.model.get_image_features(
+            pixel_values=torch.from_numpy(inputs["pixel_values"]),
+            pixel_attention_mask=torch.from_numpy(inputs["pixel_attention_mask"]))
+    want = getattr(want, "pooler_output", want)
+    want = torch.cat(list(want)) if isinstance(want, (list, tuple)) else want
+    np.testing.assert_allclose(got.reshape(-1, got.shape[-1]),
+                               want.reshape(-1, got.shape[-1]).numpy(), rtol=1e-3, atol=1e-4)
+    padded = dict(inputs, pixel_attention_mask=inputs["pixel_attention_mask"].copy())
+    padded["pixel_attention_mask"][..., -8:, :] = False
+    with pytest.raises(DescriberError, match="whole images"):
+        onnx._vision_feeds(padded)
+    onnx.vision_takes_mask = True  # as the published export: the mask is fed, padded or not
+    fed = onnx._vision_feeds(padded)
+    assert fed["pixel_attention_mask"].dtype == bool and not fed["pixel_attention_mask"].all()
+
+
+def test_the_exported_decoder_returns_the_last_positions_logits_only(tiny_onnx):
+    from coego_voice.vlm.onnx import OnnxDescriber
+
+    d = OnnxDescriber(tiny_onnx, variant="int8", max_new_tokens=3)
+    d.min_new_tokens = 3
+    decoder, steps = d.decoder, []
+
+    class Spy:  # records (tokens in, logits' shape) of each decoder step
+        def run(self, names, feeds):
+            out = decoder.run(names, feeds)
+            steps.append((feeds["inputs_embeds"].shape[1], out[0].shape))
+            return out
+
+    d.decoder = Spy()
+    d.describe(IMAGE, PROMPT, HAZARD, time.monotonic() + 30)
+    vocab = decoder.get_outputs()[0].shape[-1]
+    assert steps[0] == (d.last_stats["prompt_tokens"], (1, 1, vocab))  # the prefill
+    assert [s for s in steps[1:]] == [(1, (1, 1, vocab))] * 2

@@ -1,10 +1,15 @@
 """Export an Idefics3/SmolVLM transformers checkpoint to the three ONNX parts that
-`OnnxDescriber` runs (same names and signatures as the published SmolVLM exports), and
-quantize them with onnxruntime's dynamic int8 quantization.
+`OnnxDescriber` runs (the names of the published SmolVLM exports), and quantize them with
+onnxruntime's dynamic int8 quantization.
 
-The vision part re-states the encoder's patch-position bucketing with `floor` (the exporter
-cannot trace `bucketize` into valid ONNX) and builds the patch mask with a reshape instead of
-`unfold`; on full and partial masks it matches `get_image_features` to float precision.
+Made for the robot's pipeline, where the processor never splits an image (one whole
+`image_size` square, its patch mask all true):
+- the vision encoder takes `pixel_values` only: patch i sits at position i and no attention
+  mask is applied, which on SmolVLM-256M's encoder saved about a tenth of its time (the mask's
+  broadcast add over 12 x 1024 x 1024 scores in each layer); `OnnxDescriber` refuses a
+  partial mask for it, where the published export, which takes one, is fed it;
+- the decoder returns the logits of the last position only (greedy decoding reads nothing
+  else), sparing the prefill a 49,280-wide output layer on every prompt token.
 """
 
 from __future__ import annotations
@@ -27,27 +32,15 @@ def _modules(model):
             super().__init__()
             self.m = model
 
-        def forward(self, pixel_values, pixel_attention_mask):
+        def forward(self, pixel_values):
             b, n, c, h, w = pixel_values.shape
             pv = pixel_values.reshape(b * n, c, h, w)
             vm = self.m.model.vision_model
             emb = vm.embeddings
-            p, side = emb.patch_size, emb.num_patches_per_side
-            pm = pixel_attention_mask.reshape(b * n, h // p, p, w // p, p).to(torch.int32)
-            pm = pm.sum(dim=(2, 4)) > 0
             x = emb.patch_embedding(pv).flatten(2).transpose(1, 2)
-            nb_h = pm[:, :, 0].sum(dim=1).to(torch.float32)
-            nb_w = pm[:, 0, :].sum(dim=1).to(torch.float32)
-            hi = torch.arange(pm.shape[1], dtype=torch.float32)
-            wi = torch.arange(pm.shape[2], dtype=torch.float32)
-            bh = torch.clamp(torch.floor(hi[None] / nb_h[:, None] * side), max=side - 1)
-            bw = torch.clamp(torch.floor(wi[None] / nb_w[:, None] * side), max=side - 1)
-            pos = (bh.to(torch.int64)[:, :, None] * side + bw.to(torch.int64)[:, None, :])
-            flat = pm.reshape(pv.shape[0], -1)
-            pos = torch.where(flat, pos.reshape(pv.shape[0], -1), torch.zeros_like(flat, dtype=torch.int64))
-            x = x + emb.position_embedding(pos)
-            additive = torch.where(flat, 0.0, torch.finfo(torch.float32).min)[:, None, None, :]
-            hidden = vm.encoder(inputs_embeds=x, attention_mask=additive).last_hidden_state
+            # a whole image: the encoder's bucketed position of patch i is i
+            x = x + emb.position_embedding.weight[None]
+            hidden = vm.encoder(inputs_embeds=x, attention_mask=None).last_hidden_state
             return self.m.model.connector(vm.post_layernorm(hidden))
 
     class Embed(torch.nn.Module):
@@ -70,7 +63,7 @@ def _modules(model):
             out = self.m.model.text_model(inputs_embeds=inputs_embeds,
                                           attention_mask=attention_mask,
                                           position_ids=position_ids, cache=cache, use_cache=True)
-            logits = self.m.lm_head(out.last_hidden_state)
+            logits = self.m.lm_head(out.last_hidden_state[:, -1:])
             presents = []
             for i in range(layers):
                 presents += [cache.layers[i].keys, cache.layers[i].values]
@@ -102,11 +95,10 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
     common = dict(dynamo=False, opset_version=opset)
     with torch.no_grad():
         torch.onnx.export(
-            vision, (torch.rand(1, 1, 3, size, size), torch.ones(1, 1, size, size, dtype=torch.bool)),
+            vision, (torch.rand(1, 1, 3, size, size),),
             str(onnx_file(out_dir, "vision_encoder", "fp32")),
-            input_names=["pixel_values", "pixel_attention_mask"], output_names=["image_features"],
+            input_names=["pixel_values"], output_names=["image_features"],
             dynamic_axes={"pixel_values": {0: "batch", 1: "images"},
-                          "pixel_attention_mask": {0: "batch", 1: "images"},
                           "image_features": {0: "images"}}, **common)
         torch.onnx.export(
             embed, (torch.tensor([[1, 2, 3]]),), str(onnx_file(out_dir, "embed_tokens", "fp32")),
@@ -116,7 +108,7 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
         dynamic = {"inputs_embeds": {0: "batch", 1: "sequence"},
                    "attention_mask": {0: "batch", 1: "total"},
                    "position_ids": {0: "batch", 1: "sequence"},
-                   "logits": {0: "batch", 1: "sequence"}}
+                   "logits": {0: "batch"}}
         dynamic.update({n: {0: "batch", 2: "past"} for n in past_names})
         dynamic.update({n: {0: "batch", 2: "total"} for n in present_names})
         torch.onnx.export(
@@ -143,8 +135,9 @@ def fuse_vision(fp32: Path, out: Path, heads: int, hidden: int) -> Path:
 
 
 def quantize_int8(out_dir: str | Path) -> None:
-    """Dynamic int8 weight quantization of each fp32 part -> `<part>_int8.onnx`; the vision
-    encoder is fused first (`fuse_vision`)."""
+    """Dynamic int8 weight quantization of each fp32 part -> `<part>_int8.onnx`. The vision
+    encoder is fused first (`fuse_vision`) and only its MatMuls are quantized: its patch
+    convolution as ConvInteger took 35 ms, in float 9 ms (SmolVLM-256M, 2 cores)."""
     import json
     import tempfile
 
@@ -155,11 +148,13 @@ def quantize_int8(out_dir: str | Path) -> None:
     vision = json.loads((out_dir / "config.json").read_text())["vision_config"]
     for part in ONNX_PARTS:
         source = onnx_file(out_dir, part, "fp32")
+        only = None
         with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
             if part == "vision_encoder":
                 source = fuse_vision(source, Path(tmp) / "fused.onnx",
                                      int(vision["num_attention_heads"]),
                                      int(vision["hidden_size"]))
+                only = ["MatMul"]
             quantize_dynamic(str(source), str(onnx_file(out_dir, part, "int8")),
-                             weight_type=QuantType.QInt8,
+                             weight_type=QuantType.QInt8, op_types_to_quantize=only,
                              extra_options={"DefaultTensorType": onnx.TensorProto.FLOAT})

@@ -2,7 +2,8 @@
 `coego_voice.vlm.export`): vision encoder, token embedding and a merged decoder with KV cache.
 
 The loop: embed `input_ids`; on the first step only, run the vision encoder on `pixel_values`
-and the boolean `pixel_attention_mask` and write its rows where `input_ids == image_token_id`;
+(and the boolean `pixel_attention_mask`, where the export takes one) and write its rows where
+`input_ids == image_token_id`;
 the decoder takes `inputs_embeds`, `attention_mask`, `position_ids` and
 `past_key_values.{i}.key|value` (starting empty, `[B, kv_heads, 0, head_dim]`) and returns
 `logits` and `present.{i}.key|value`. Greedy, stopping at end of utterance or the deadline.
@@ -48,6 +49,8 @@ class OnnxDescriber(Describer):
         self.vision, self.embed, self.decoder = (session(p) for p in
                                                  ("vision_encoder", "embed_tokens",
                                                   "decoder_model_merged"))
+        self.vision_takes_mask = "pixel_attention_mask" in {
+            i.name for i in self.vision.get_inputs()}  # the published export's; ours: none
         config = json.loads((folder / "config.json").read_text())
         text = config.get("text_config", config)
         self.image_token_id = int(config.get("image_token_id", config.get("image_token_index", -1)))
@@ -66,6 +69,18 @@ class OnnxDescriber(Describer):
         self.min_new_tokens = 0  # end of utterance is ignored before this many (the bench: all)
         self.last_stats: dict = {}
 
+    def _vision_feeds(self, inputs) -> dict:
+        """The encoder's inputs; one exported for whole images only (no mask input) is
+        refused a partial patch mask rather than given wrong positions."""
+        mask = inputs["pixel_attention_mask"].astype(bool)
+        feeds = {"pixel_values": inputs["pixel_values"].astype(np.float32)}
+        if self.vision_takes_mask:
+            feeds["pixel_attention_mask"] = mask
+        elif not mask.all():
+            raise DescriberError("this vision encoder was exported for whole images, but the "
+                                 "processor padded this one (image splitting on?)")
+        return feeds
+
     def describe(self, image, prompt, hazard, deadline) -> str:
         t0 = time.monotonic()
         inputs = processor_inputs(self.processor, image, prompt, "np")
@@ -73,9 +88,7 @@ class OnnxDescriber(Describer):
         ids = inputs["input_ids"].astype(np.int64)
         mask = inputs["attention_mask"].astype(np.int64)
         embeds = self.embed.run(None, {"input_ids": ids})[0]
-        features = self.vision.run(None, {
-            "pixel_values": inputs["pixel_values"].astype(np.float32),
-            "pixel_attention_mask": inputs["pixel_attention_mask"].astype(bool)})[0]
+        features = self.vision.run(None, self._vision_feeds(inputs))[0]
         t_vision = time.monotonic()
         slots = ids == self.image_token_id
         features = features.reshape(-1, embeds.shape[-1])
