@@ -182,3 +182,67 @@ def test_the_exported_decoder_returns_the_last_positions_logits_only(tiny_onnx):
     vocab = decoder.get_outputs()[0].shape[-1]
     assert steps[0] == (d.last_stats["prompt_tokens"], (1, 1, vocab))  # the prefill
     assert [s for s in steps[1:]] == [(1, (1, 1, vocab))] * 2
+
+
+def test_an_encoder_exported_smaller_is_the_model_on_that_image_size(tiny, tmp_path):
+    """`image_size` below the model's own: the export's positions are the model's own
+    bucketing, so greedy decoding matches transformers given the same small image."""
+    from coego_voice.vlm.base import small_image_budget
+    from coego_voice.vlm.export import export_onnx
+    from coego_voice.vlm.hf import TransformersDescriber
+    from coego_voice.vlm.onnx import OnnxDescriber
+    from tiny_models import IMAGE_SIZE, PATCH, SCALE
+
+    small = IMAGE_SIZE // 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        export_onnx(tiny, tmp_path / "small", quantize=False, image_size=small)
+    onnx = OnnxDescriber(tmp_path / "small", variant="fp32", max_new_tokens=8)
+    tokens = (small // PATCH) ** 2 // SCALE ** 2
+    assert onnx.image_size == small and onnx.processor.image_seq_len == tokens
+    ref = TransformersDescriber(tiny, max_new_tokens=8)
+    small_image_budget(ref.processor, small, tokens)
+    deadline = time.monotonic() + 30
+    assert onnx.describe(IMAGE, PROMPT, HAZARD, deadline) == \
+        ref.describe(IMAGE, PROMPT, HAZARD, deadline)
+    assert onnx.last_stats["prompt_tokens"] == ref.last_stats["prompt_tokens"]
+    import torch
+
+    from coego_voice.vlm.base import processor_inputs
+
+    inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
+    assert inputs["pixel_values"].shape[-1] == small
+    got = onnx.vision.run(None, onnx._vision_feeds(inputs))[0]
+    with torch.inference_mode():
+        want = ref.model.model.get_image_features(
+            pixel_values=torch.from_numpy(inputs["pixel_values"]),
+            pixel_attention_mask=torch.from_numpy(inputs["pixel_attention_mask"]))
+    want = getattr(want, "pooler_output", want)
+    want = torch.cat(list(want)) if isinstance(want, (list, tuple)) else want
+    assert got.reshape(-1, got.shape[-1]).shape[0] == tokens
+    np.testing.assert_allclose(got.reshape(-1, got.shape[-1]),
+                               want.reshape(-1, got.shape[-1]).numpy(), rtol=1e-3, atol=1e-4)
+    for bad in (small + 1, IMAGE_SIZE * 2):
+        with pytest.raises(ValueError, match="image_size must be a multiple of"):
+            export_onnx(tiny, tmp_path / f"bad{bad}", quantize=False, image_size=bad)
+
+
+@pytest.mark.parametrize("size", [256, 384, 448, 512])
+def test_whole_image_positions_are_the_encoders_own_at_smolvlm_size(size):
+    """The exporter's positions against the encoder's own bucketing (captured where they
+    enter the position embedding), on SmolVLM-256M's 32 x 32 grid."""
+    import torch
+    from transformers import Idefics3VisionConfig
+    from transformers.models.idefics3.modeling_idefics3 import Idefics3VisionEmbeddings
+
+    from coego_voice.vlm.export import whole_image_positions
+    from coego_voice.vlm.reference import VISION
+
+    emb = Idefics3VisionEmbeddings(Idefics3VisionConfig(**VISION)).eval()
+    side = size // VISION["patch_size"]
+    seen = []
+    hook = emb.position_embedding.register_forward_hook(lambda m, i, o: seen.append(i[0]))
+    with torch.no_grad():
+        emb(torch.zeros(1, 3, size, size), torch.ones(1, side, side, dtype=torch.bool))
+    hook.remove()
+    assert torch.equal(seen[0][0], whole_image_positions(emb, side))

@@ -57,13 +57,17 @@ def chat_text(processor, prompt: str) -> str:
     return f"User:<image>{prompt}<end_of_utterance>\nAssistant:"
 
 
-def small_image_budget(processor, longest_edge: int) -> None:
+def small_image_budget(processor, longest_edge: int, image_tokens: int | None = None) -> None:
     """No image splitting and one patch of the encoder's size: SmolVLM then spends 64 image
-    tokens instead of ~1,000 on a tiled 2048 px upscale."""
+    tokens instead of ~1,000 on a tiled 2048 px upscale. `image_tokens`: what an image of
+    `longest_edge` px becomes, where that is not the model's own size (an ONNX encoder
+    exported smaller)."""
     ip = processor.image_processor
     ip.do_image_splitting = False
     ip.size = {"longest_edge": longest_edge}
     ip.max_image_size = {"longest_edge": longest_edge}
+    if image_tokens is not None:
+        processor.image_seq_len = image_tokens
 
 
 def processor_inputs(processor, image: np.ndarray | None, prompt: str, tensors: str):

@@ -2,7 +2,8 @@
 (`coego_voice.vlm.reference`, random weights), one 512 px image at 64 image tokens and the
 `paper` prompt, through the describers the robot runs.
 
-Per back-end (`onnx_int8`, the robot's, unsuffixed; `onnx_fp32`, `transformers_fp32`,
+Per back-end (`onnx_int8`, the robot's, unsuffixed; `onnx_int8_384`, its encoder exported
+for 384 px images, 36 image tokens, the image-size lever; `onnx_fp32`, `transformers_fp32`,
 `transformers_int8` suffixed), medians over the runs after a warm-up:
 - `vlm_vision_ms`: the vision encoder on the image;
 - `vlm_ttft_ms`: vision and prefill to the first new token (preprocessing excluded);
@@ -123,12 +124,15 @@ def providers() -> str:
 def bench_vlm(repeat: int = 3, threads: int | None = None, backends=None) -> dict:
     """The figures of every back-end whose libraries are here, keyed as the module says."""
     from coego_voice.prompts import load_prompt
-    from coego_voice.vlm.reference import build_reference
+    from coego_voice.vlm.reference import SMALL_IMAGE, build_reference
 
     prompt = load_prompt("paper").text
     root = build_reference()
     hf, onnx = root / "hf", root / "onnx-model"
+    small = root / f"onnx-model-{SMALL_IMAGE}"
     runs = {"onnx_int8": lambda: onnx_figures(onnx, "int8", prompt, repeat, threads),
+            f"onnx_int8_{SMALL_IMAGE}": lambda: onnx_figures(small, "int8", prompt, repeat,
+                                                             threads),
             "onnx_fp32": lambda: onnx_figures(onnx, "fp32", prompt, repeat, threads),
             "transformers_fp32": lambda: transformers_figures(hf, False, prompt, repeat, threads),
             "transformers_int8": lambda: transformers_figures(hf, True, prompt, repeat, threads)}

@@ -8,6 +8,10 @@ Made for the robot's pipeline, where the processor never splits an image (one wh
   mask is applied, which on SmolVLM-256M's encoder saved about a tenth of its time (the mask's
   broadcast add over 12 x 1024 x 1024 scores in each layer); `OnnxDescriber` refuses a
   partial mask for it, where the published export, which takes one, is fed it;
+- `image_size` below the model's own (e.g. 384 of 512) encodes fewer patches, at the
+  positions the model's bucketing gives a whole image of that size: 36 image tokens instead
+  of 64, the encoder about 2.3x faster on SmolVLM-256M's size; what it does to the
+  descriptions must be checked on real weights (`coego eval-prompts`) before a robot uses it;
 - the decoder returns the logits of the last position only (greedy decoding reads nothing
   else), sparing the prefill a 49,280-wide output layer on every prompt token.
 """
@@ -20,12 +24,28 @@ from pathlib import Path
 from coego_voice.registry import ONNX_PARTS, onnx_file
 
 
-def _modules(model):
+def whole_image_positions(embeddings, side: int):
+    """The position ids the encoder gives a whole image of `side` x `side` patches: its
+    own bucketing of fractional patch coordinates onto its grid, the same float steps."""
+    import torch
+
+    grid = embeddings.num_patches_per_side
+    boundaries = torch.arange(1 / grid, 1.0, 1 / grid)
+    step = 1.0 / torch.tensor([side])
+    coords = torch.clamp(torch.arange(side, dtype=torch.float32)[None, :] * step[:, None],
+                         max=1.0 - 1e-6)
+    bucket = torch.bucketize(coords, boundaries, right=True)[0]
+    return (bucket[:, None] * grid + bucket[None, :]).reshape(-1)
+
+
+def _modules(model, image_size: int):
     import torch
     from transformers import DynamicCache
 
     text_cfg = model.config.text_config
     layers = text_cfg.num_hidden_layers
+    emb = model.model.vision_model.embeddings
+    positions = whole_image_positions(emb, image_size // emb.patch_size)
 
     class Vision(torch.nn.Module):
         def __init__(self):
@@ -38,8 +58,7 @@ def _modules(model):
             vm = self.m.model.vision_model
             emb = vm.embeddings
             x = emb.patch_embedding(pv).flatten(2).transpose(1, 2)
-            # a whole image: the encoder's bucketed position of patch i is i
-            x = x + emb.position_embedding.weight[None]
+            x = x + emb.position_embedding(positions)[None]  # a whole image's positions
             hidden = vm.encoder(inputs_embeds=x, attention_mask=None).last_hidden_state
             return self.m.model.connector(vm.post_layernorm(hidden))
 
@@ -73,8 +92,9 @@ def _modules(model):
 
 
 def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = True,
-                opset: int = 17) -> Path:
-    """Write `out_dir/onnx/{part}.onnx` (+ `_int8` variants) and the processor files."""
+                opset: int = 17, image_size: int | None = None) -> Path:
+    """Write `out_dir/onnx/{part}.onnx` (+ `_int8` variants) and the processor files; the
+    vision encoder takes `image_size` px squares (default: the model's own)."""
     import torch
     from transformers import AutoModelForImageTextToText, AutoProcessor
 
@@ -84,11 +104,15 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
         checkpoint, local_files_only=True, attn_implementation="eager").eval()
     AutoProcessor.from_pretrained(checkpoint, local_files_only=True).save_pretrained(out_dir)
     shutil.copy(checkpoint / "config.json", out_dir / "config.json")
-    vision, embed, decoder = _modules(model)
     vcfg, tcfg = model.config.vision_config, model.config.text_config
+    size = image_size or vcfg.image_size
+    unit = vcfg.patch_size * model.config.scale_factor  # whole patches, then pixel shuffle
+    if not (unit <= size <= vcfg.image_size and size % unit == 0):
+        raise ValueError(f"image_size must be a multiple of {unit} px up to the model's "
+                         f"{vcfg.image_size}, got {size}")
+    vision, embed, decoder = _modules(model, size)
     heads = tcfg.num_attention_heads
     kv, hd = getattr(tcfg, "num_key_value_heads", heads), tcfg.hidden_size // heads
-    size = vcfg.image_size
     layers = tcfg.num_hidden_layers
     past_names = [f"past_key_values.{i}.{k}" for i in range(layers) for k in ("key", "value")]
     present_names = [f"present.{i}.{k}" for i in range(layers) for k in ("key", "value")]

@@ -15,7 +15,8 @@ the embedding and the output layer have their real sizes. One 512 px image witho
 is 64 image tokens, as on the robot.
 
 Built once into the user's cache folder (`$XDG_CACHE_HOME/coego`, else `~/.cache/coego`):
-the transformers checkpoint and the project's own ONNX export of it, at fp32 and int8.
+the transformers checkpoint and the project's own ONNX export of it, at fp32 and int8, and an
+int8 export whose encoder takes 384 px (`SMALL_IMAGE`, 36 image tokens), the image-size lever.
 
 Example:
     >>> reference_dir().name
@@ -36,6 +37,7 @@ TEXT = dict(model_type="llama", hidden_size=576, intermediate_size=1536, num_hid
             tie_word_embeddings=False)
 SCALE_FACTOR = 4  # (512 / 16)^2 = 1024 patches -> 64 image tokens
 IMAGE_TOKENS = (VISION["image_size"] // VISION["patch_size"]) ** 2 // SCALE_FACTOR ** 2
+SMALL_IMAGE = 384  # px: (384 / 16)^2 / 4^2 = 36 image tokens
 
 SPECIAL = ["<unk>", "<|im_start|>", "<end_of_utterance>", "<image>", "<fake_token_around_image>",
            "<global-img>"] + [f"<row_{i + 1}_col_{j + 1}>" for i in range(6) for j in range(6)]
@@ -44,7 +46,7 @@ CHAT_TEMPLATE = (
     "{% for c in m['content'] %}{% if c['type'] == 'image' %}<image>{% else %}{{ c['text'] }}"
     "{% endif %}{% endfor %}<end_of_utterance>\n{% endfor %}"
     "{% if add_generation_prompt %}Assistant:{% endif %}")
-VERSION = 3  # bump when what is built changes: the cache is rebuilt
+VERSION = 4  # bump when what is built changes: the cache is rebuilt
 
 
 def cache_root() -> Path:
@@ -129,5 +131,10 @@ def build_reference(folder: Path | None = None, seed: int = 0) -> Path:
     model.save_pretrained(hf)
     processor.save_pretrained(hf)
     export_onnx(hf, folder / "onnx-model", quantize=True)
+    small = export_onnx(hf, folder / f"onnx-model-{SMALL_IMAGE}", quantize=True,
+                        image_size=SMALL_IMAGE)
+    for fp32 in (small / "onnx").glob("*.onnx"):
+        if not fp32.stem.endswith("_int8"):
+            fp32.unlink()  # only its int8 is timed
     done.write_text("ok\n")
     return folder
