@@ -131,21 +131,11 @@ def test_broken_manifest_names_file_and_field(tmp_path):
         get_spec("gpt-17")
 
 
-def test_the_exported_encoder_is_the_models_on_a_whole_image_and_refuses_a_padded_one(
-        tiny, tiny_onnx):
-    """Ours has no mask input (patch i at position i, no attention mask): equal to
-    `get_image_features` on the processor's whole image, and a padded one is refused."""
+def assert_features_match(onnx, ref, inputs) -> int:
+    """The ONNX encoder's image features against transformers' `get_image_features` on the
+    same processor inputs; returns how many image tokens they are."""
     import torch
 
-    from coego_voice.vlm.hf import TransformersDescriber
-    from coego_voice.vlm.onnx import OnnxDescriber
-    from coego_voice.vlm.base import processor_inputs
-
-    ref = TransformersDescriber(tiny, max_new_tokens=2)
-    onnx = OnnxDescriber(tiny_onnx, variant="fp32", max_new_tokens=2)
-    assert not onnx.vision_takes_mask
-    inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
-    assert inputs["pixel_attention_mask"].all()  # unsplit: always a whole image
     got = onnx.vision.run(None, onnx._vision_feeds(inputs))[0]
     with torch.inference_mode():
         want = ref.model.model.get_image_features(
@@ -153,8 +143,25 @@ def test_the_exported_encoder_is_the_models_on_a_whole_image_and_refuses_a_padde
             pixel_attention_mask=torch.from_numpy(inputs["pixel_attention_mask"]))
     want = getattr(want, "pooler_output", want)
     want = torch.cat(list(want)) if isinstance(want, (list, tuple)) else want
-    np.testing.assert_allclose(got.reshape(-1, got.shape[-1]),
-                               want.reshape(-1, got.shape[-1]).numpy(), rtol=1e-3, atol=1e-4)
+    got = got.reshape(-1, got.shape[-1])
+    np.testing.assert_allclose(got, want.reshape(got.shape).numpy(), rtol=1e-3, atol=1e-4)
+    return got.shape[0]
+
+
+def test_the_exported_encoder_is_the_models_on_a_whole_image_and_refuses_a_padded_one(
+        tiny, tiny_onnx):
+    """Ours has no mask input (patch i at position i, no attention mask): equal to
+    `get_image_features` on the processor's whole image, and a padded one is refused."""
+    from coego_voice.vlm.base import processor_inputs
+    from coego_voice.vlm.hf import TransformersDescriber
+    from coego_voice.vlm.onnx import OnnxDescriber
+
+    ref = TransformersDescriber(tiny, max_new_tokens=2)
+    onnx = OnnxDescriber(tiny_onnx, variant="fp32", max_new_tokens=2)
+    assert not onnx.vision_takes_mask
+    inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
+    assert inputs["pixel_attention_mask"].all()  # unsplit: always a whole image
+    assert_features_match(onnx, ref, inputs)
     padded = dict(inputs, pixel_attention_mask=inputs["pixel_attention_mask"].copy())
     padded["pixel_attention_mask"][..., -8:, :] = False
     with pytest.raises(DescriberError, match="whole images"):
@@ -206,22 +213,11 @@ def test_an_encoder_exported_smaller_is_the_model_on_that_image_size(tiny, tmp_p
     assert onnx.describe(IMAGE, PROMPT, HAZARD, deadline) == \
         ref.describe(IMAGE, PROMPT, HAZARD, deadline)
     assert onnx.last_stats["prompt_tokens"] == ref.last_stats["prompt_tokens"]
-    import torch
-
     from coego_voice.vlm.base import processor_inputs
 
     inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
     assert inputs["pixel_values"].shape[-1] == small
-    got = onnx.vision.run(None, onnx._vision_feeds(inputs))[0]
-    with torch.inference_mode():
-        want = ref.model.model.get_image_features(
-            pixel_values=torch.from_numpy(inputs["pixel_values"]),
-            pixel_attention_mask=torch.from_numpy(inputs["pixel_attention_mask"]))
-    want = getattr(want, "pooler_output", want)
-    want = torch.cat(list(want)) if isinstance(want, (list, tuple)) else want
-    assert got.reshape(-1, got.shape[-1]).shape[0] == tokens
-    np.testing.assert_allclose(got.reshape(-1, got.shape[-1]),
-                               want.reshape(-1, got.shape[-1]).numpy(), rtol=1e-3, atol=1e-4)
+    assert assert_features_match(onnx, ref, inputs) == tokens
     for bad in (small + 1, IMAGE_SIZE * 2):
         with pytest.raises(ValueError, match="image_size must be a multiple of"):
             export_onnx(tiny, tmp_path / f"bad{bad}", quantize=False, image_size=bad)
