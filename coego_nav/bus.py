@@ -205,7 +205,7 @@ class BusConfig(Schema):
     key_file: str = ""  # shared secret: messages are HMAC-tagged and checked
     max_age_s: Annotated[float, Meta(gt=0, le=60)] = 0.5  # a message later than this is stale
     # how long a client waits at start-up for the node it connects to (the dog) to answer
-    connect_timeout_s: Annotated[float, Meta(gt=0, le=3600)] = 30.0
+    connect_timeout_s: Annotated[float, Meta(ge=0.01, le=3600)] = 30.0
 
     def rules(self) -> None:
         if self.type == "zenoh" and self.mode == "client":
@@ -219,15 +219,17 @@ class BusConfig(Schema):
             path = getattr(self, name)
             require(not path or Path(path).is_file(), f"bus.{name}", f"no such file: {path}")
 
-    def as_client(self) -> BusConfig:
+    def as_client(self, connect_timeout_s: float) -> BusConfig:
         """The same bus for a one-shot tool (`coego status`, `coego intent`): a client of the
-        node it connects to, which routes every node's messages to it in one hop. The dog's
-        own config has no `connect`: its `listen` endpoints are reached on this host."""
+        node it connects to, which routes every node's messages to it in one hop, waiting
+        `connect_timeout_s` for it (the tool's own bound, not a node's start-up wait). The
+        dog's own config has no `connect`: its `listen` endpoints are reached on this host."""
         connect = self.connect or [local_endpoint(e) for e in self.listen]
         require(connect != [] or self.multicast_scouting, "bus.connect",
                 "a client needs an endpoint to connect to: set [bus] connect (or listen, on "
                 "the dog) or multicast_scouting = true")
-        return replace(self, mode="client", listen=[], connect=connect)
+        return replace(self, mode="client", listen=[], connect=connect,
+                       connect_timeout_s=connect_timeout_s)
 
     def key(self) -> bytes | None:
         """The HMAC key, if one is configured (the file's bytes, stripped)."""
@@ -264,18 +266,19 @@ class ZenohBus(Bus):
                               "pip install 'coego[zenoh]'") from None
         self.cfg = cfg
         conf = zenoh_config(cfg)
+        where = ", ".join(cfg.connect) or "a router found by multicast scouting"
         if cfg.mode == "client":
-            log.info("bus: connecting to %s (waiting up to %.0f s)",
-                     ", ".join(cfg.connect) or "a scouted router", cfg.connect_timeout_s)
+            log.info("bus: connecting to %s (waiting up to %g s)", where, cfg.connect_timeout_s)
         try:
             self.session = zenoh.open(conf)
         except Exception as exc:  # zenoh.ZError: a port in use, a bad certificate path, ...
             first = str(exc).split(" at ")[0]  # Rust's source location is noise to a user
-            if cfg.mode == "client" and "Unable to connect" in first:
+            if cfg.mode == "client" and ("Unable to connect" in first
+                                         or "timeout" in first.lower()):
                 raise ConfigError(
-                    f"bus: no answer from {', '.join(cfg.connect) or 'a scouted router'} within "
-                    f"{cfg.connect_timeout_s:g} s: is the dog's node running and reachable? "
-                    f"(check [bus] connect, its credentials and zenoh_config)") from None
+                    f"bus: no answer from {where} within {cfg.connect_timeout_s:g} s: is the "
+                    f"router there running and reachable (the dog's node, [bus] mode = "
+                    f"\"router\")? Check [bus] connect, the credentials and zenoh_config") from None
             raise ConfigError(f"bus: cannot open the Zenoh session ({first}); check "
                               f"[bus] listen/connect and zenoh_config") from None
         self._publishers: dict[str, object] = {}
@@ -317,7 +320,9 @@ def zenoh_config(cfg: BusConfig):
     if cfg.connect:
         conf.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     if cfg.mode == "client":  # wait for the router rather than fail at once (Zenoh's default)
-        conf.insert_json5("connect/timeout_ms", json.dumps(round(cfg.connect_timeout_s * 1000)))
+        wait_ms = json.dumps(max(10, round(cfg.connect_timeout_s * 1000)))
+        conf.insert_json5("connect/timeout_ms", wait_ms)
+        conf.insert_json5("scouting/timeout", wait_ms)  # the same wait for a scouted router
     auth: dict = {}
     if cfg.user:
         password = os.environ.get(cfg.password_env, "")

@@ -22,10 +22,10 @@ def main(argv=None) -> int:
     parser.add_argument("out", type=Path, help="output folder (gets onnx/ and processor files)")
     parser.add_argument("--no-quantize", action="store_true", help="skip the int8 variants")
     parser.add_argument("--image-size", type=int, metavar="PX",
-                        help="the vision encoder's square input, a multiple of the patch x "
-                             "pixel-shuffle size up to the model's own (SmolVLM: 64 and 512, the "
-                             "default); 384: 36 image tokens instead of 64, the encoder about "
-                             "2x faster; check its descriptions (coego eval-prompts) first")
+                        help="the vision encoder's square input (default: the model's own); "
+                             "for SmolVLM a multiple of 64 up to 512. 384: 36 image tokens "
+                             "instead of 64, the encoder about 2x faster; check its "
+                             "descriptions (coego eval-prompts) first")
     args = parser.parse_args(argv)
     if not (args.checkpoint / "config.json").is_file():
         parser.error(f"{args.checkpoint}: no config.json, not a transformers checkpoint")

@@ -218,9 +218,15 @@ def test_an_encoder_exported_smaller_is_the_model_on_that_image_size(tiny, tmp_p
     inputs = processor_inputs(onnx.processor, IMAGE, PROMPT, "np")
     assert inputs["pixel_values"].shape[-1] == small
     assert assert_features_match(onnx, ref, inputs) == tokens
-    for bad in (small + 1, IMAGE_SIZE * 2):
+    from transformers import AutoProcessor
+
+    saved = AutoProcessor.from_pretrained(tmp_path / "small", local_files_only=True)
+    assert saved.image_seq_len == tokens  # the folder says what its encoder takes
+    assert saved.image_processor.max_image_size == {"longest_edge": small}
+    for bad in (0, small + 1, IMAGE_SIZE * 2):
         with pytest.raises(ValueError, match="image_size must be a multiple of"):
             export_onnx(tiny, tmp_path / f"bad{bad}", quantize=False, image_size=bad)
+        assert not (tmp_path / f"bad{bad}").exists()  # refused before anything is written
 
 
 @pytest.mark.parametrize("size", [256, 384, 448, 512])

@@ -185,15 +185,15 @@ def test_bus_depth_source_pairs_colour_skips_bad_frames_and_times_out():
 
 def test_a_one_shot_tool_is_a_client_of_the_node_it_reaches():
     voice = BusConfig(type="zenoh", connect=["tcp/192.168.123.18:7447"], user="voice")
-    assert voice.as_client() == BusConfig(type="zenoh", mode="client",
-                                          connect=["tcp/192.168.123.18:7447"], user="voice")
+    assert voice.as_client(3.0) == BusConfig(type="zenoh", mode="client", connect_timeout_s=3.0,
+                                             connect=["tcp/192.168.123.18:7447"], user="voice")
     dog = BusConfig(type="zenoh", mode="router", listen=["tls/0.0.0.0:7447", "tcp/[::]:7448",
                                                           "tcp/10.0.0.2:7449"])
-    assert dog.as_client().connect == ["tls/127.0.0.1:7447", "tcp/[::1]:7448",
+    assert dog.as_client(3.0).connect == ["tls/127.0.0.1:7447", "tcp/[::1]:7448",
                                        "tcp/10.0.0.2:7449"]
-    assert dog.as_client().listen == [] and dog.as_client().mode == "client"
+    assert dog.as_client(3.0).listen == [] and dog.as_client(3.0).mode == "client"
     with pytest.raises(ConfigError, match="a client needs an endpoint"):
-        BusConfig(type="zenoh", mode="peer").as_client()
+        BusConfig(type="zenoh", mode="peer").as_client(3.0)
     with pytest.raises(ConfigError, match="bus.mode: must be one of .client., .router., .peer."):
         BusConfig(mode="hub")
 
@@ -223,8 +223,29 @@ def test_a_client_with_nobody_to_reach_says_so_once_its_wait_is_over():
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     with pytest.raises(ConfigError, match=r"bus: no answer from tcp/127\.0\.0\.1:\d+ within "
-                                          r"0\.3 s: is the dog's node running"):
+                                          r"0\.3 s: is the router there running"):
         ZenohBus(BusConfig(type="zenoh", connect=[endpoint], connect_timeout_s=0.3))
+    with pytest.raises(ConfigError, match=r"no answer from a router found by multicast scouting "
+                                          r"within 0\.3 s"):
+        ZenohBus(BusConfig(type="zenoh", multicast_scouting=True, connect_timeout_s=0.3))
+
+
+def test_status_with_the_dog_down_says_so_within_its_wait(tmp_path):
+    """`coego status --wait` bounds the connection too (a node's 30 s start-up wait is not
+    the tool's): the one line comes after about --wait, not 30 s."""
+    pytest.importorskip("zenoh")
+    import time
+
+    from coego_voice.daemon.app import _health_from_bus
+    from coego_voice.daemon.config import load_daemon_config
+    from daemon_world import daemon_toml
+
+    bus = {"type": "zenoh", "mode": "router", "listen": [f"tcp/127.0.0.1:{_free_port()}"]}
+    cfg = load_daemon_config(daemon_toml(tmp_path), {"bus": bus})
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match="within 1 s"):
+        _health_from_bus(cfg, wait=1.0)
+    assert time.monotonic() - t0 < 10  # a hang would be the 30 s
 
 
 def test_a_client_started_before_the_dog_waits_for_it_and_then_hears_it():

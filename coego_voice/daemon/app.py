@@ -119,7 +119,8 @@ def serve(cfg: DaemonConfig, roles, record: Path | None = None, duration: float 
 def _parser(prog: str, doc: str) -> argparse.ArgumentParser:
     parser = OneLineParser(prog=prog, description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", type=Path, help="daemon TOML (see scripts/go2.toml)")
+    parser.add_argument("--config", type=Path, help="daemon TOML (the dog's: scripts/go2.toml; "
+                                                    "the user's side: scripts/phone.toml)")
     return parser
 
 
@@ -237,7 +238,8 @@ def _health_from_files(cfg: DaemonConfig) -> dict:
 
 
 def _health_from_bus(cfg: DaemonConfig, wait: float) -> dict:
-    bus = make_bus(cfg.bus.as_client())
+    start = time.monotonic()
+    bus = make_bus(cfg.bus.as_client(connect_timeout_s=max(wait, 0.5)))  # --wait bounds it all
     decoder, found = Decoder(cfg.bus.key()), {}
 
     def on(topic, data):
@@ -247,7 +249,7 @@ def _health_from_bus(cfg: DaemonConfig, wait: float) -> dict:
 
     try:
         bus.subscribe(Topics(cfg.bus.prefix).health("*"), on)
-        deadline = time.monotonic() + wait
+        deadline = start + wait
         while not set(ROLES) <= set(found) and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:

@@ -96,6 +96,9 @@ def send_intent(bus: Bus, topics: Topics, encoder: Encoder, intent: str,
             time.sleep(pause_s)
 
 
+INTENT_CONNECT_S = 5.0  # an operator's command: said at once or refused, not left hanging
+
+
 def main(argv=None) -> int:
     """`coego intent`: the operator tells the dog where to go."""
     parser = OneLineParser(
@@ -112,7 +115,7 @@ def main(argv=None) -> int:
             print("coego intent: the config's bus is in-process ([bus] type = 'local'): nobody "
                   "else can hear it; use a config with [bus] type = 'zenoh'", file=sys.stderr)
             return 2
-        bus = make_bus(cfg.bus.as_client())
+        bus = make_bus(cfg.bus.as_client(connect_timeout_s=INTENT_CONNECT_S))
     except ConfigError as exc:
         print(f"coego intent: {exc}", file=sys.stderr)
         return 2

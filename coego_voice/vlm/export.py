@@ -10,7 +10,7 @@ Made for the robot's pipeline, where the processor never splits an image (one wh
   partial mask for it, where the published export, which takes one, is fed it;
 - `image_size` below the model's own (e.g. 384 of 512) encodes fewer patches, at the
   positions the model's bucketing gives a whole image of that size: 36 image tokens instead
-  of 64, the encoder about 2.3x faster on SmolVLM-256M's size; what it does to the
+  of 64, the encoder about 2x faster on SmolVLM-256M's size; what it does to the
   descriptions must be checked on real weights (`coego eval-prompts`) before a robot uses it;
 - the decoder returns the logits of the last position only (greedy decoding reads nothing
   else), sparing the prefill a 49,280-wide output layer on every prompt token.
@@ -22,6 +22,7 @@ import shutil
 from pathlib import Path
 
 from coego_voice.registry import ONNX_PARTS, onnx_file
+from coego_voice.vlm.base import small_image_budget
 
 
 def whole_image_positions(embeddings, side: int):
@@ -91,6 +92,23 @@ def _modules(model, image_size: int):
     return Vision(), Embed(), Decoder()
 
 
+def _image_budget(checkpoint: Path, image_size: int | None) -> tuple[int, int]:
+    """The encoder's square size and its image tokens, `image_size` checked against the
+    checkpoint's config (a multiple of patch x pixel shuffle, up to the model's own)."""
+    import json
+
+    config = json.loads((checkpoint / "config.json").read_text())
+    vision = config.get("vision_config", {})
+    native, patch = int(vision.get("image_size", 512)), int(vision.get("patch_size", 16))
+    scale = int(config.get("scale_factor", 4))
+    size = native if image_size is None else image_size
+    unit = patch * scale  # whole patches, then whole pixel-shuffle blocks
+    if not (unit <= size <= native and size % unit == 0):
+        raise ValueError(f"image_size must be a multiple of {unit} px, at most the model's "
+                         f"own {native}, got {size}")
+    return size, (size // patch) ** 2 // scale ** 2
+
+
 def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = True,
                 opset: int = 17, image_size: int | None = None) -> Path:
     """Write `out_dir/onnx/{part}.onnx` (+ `_int8` variants) and the processor files; the
@@ -99,17 +117,16 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
     from transformers import AutoModelForImageTextToText, AutoProcessor
 
     checkpoint, out_dir = Path(checkpoint), Path(out_dir)
+    size, tokens = _image_budget(checkpoint, image_size)  # before anything heavy is done
     (out_dir / "onnx").mkdir(parents=True, exist_ok=True)
     model = AutoModelForImageTextToText.from_pretrained(
         checkpoint, local_files_only=True, attn_implementation="eager").eval()
-    AutoProcessor.from_pretrained(checkpoint, local_files_only=True).save_pretrained(out_dir)
+    processor = AutoProcessor.from_pretrained(checkpoint, local_files_only=True)
+    if image_size is not None:  # the folder's processor says what its encoder takes
+        small_image_budget(processor, size, tokens)
+    processor.save_pretrained(out_dir)
     shutil.copy(checkpoint / "config.json", out_dir / "config.json")
     vcfg, tcfg = model.config.vision_config, model.config.text_config
-    size = image_size or vcfg.image_size
-    unit = vcfg.patch_size * model.config.scale_factor  # whole patches, then pixel shuffle
-    if not (unit <= size <= vcfg.image_size and size % unit == 0):
-        raise ValueError(f"image_size must be a multiple of {unit} px up to the model's "
-                         f"{vcfg.image_size}, got {size}")
     vision, embed, decoder = _modules(model, size)
     heads = tcfg.num_attention_heads
     kv, hd = getattr(tcfg, "num_key_value_heads", heads), tcfg.hidden_size // heads
