@@ -1,17 +1,16 @@
 """Text to speech and audio sinks: real espeak-ng synthesis, WAV fallback, panning."""
 
-import shutil
-
 import numpy as np
 import pytest
 
 from coego_voice.audio import Audio, NullSink, WavFileSink, pan, read_wav
+from coego_voice.espeak import choose_espeak
 from coego_voice.sinks import make_sink
 from coego_voice.tts import FakeSynthesizer, Pyttsx3Synthesizer, TTSError
 
-needs_espeak = pytest.mark.skipif(shutil.which("espeak-ng") is None and
-                                  shutil.which("espeak") is None,
-                                  reason="espeak-ng not installed (apt-get install espeak-ng)")
+# the library pyttsx3 speaks with: the system's or the bundled wheel's (no binary needed)
+_ESPEAK = choose_espeak()
+needs_espeak = pytest.mark.skipif(_ESPEAK.kind == "none", reason=str(_ESPEAK))
 
 
 @pytest.fixture(scope="module")
