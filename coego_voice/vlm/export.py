@@ -5,7 +5,7 @@ onnxruntime's dynamic int8 quantization.
 Made for the robot's pipeline, where the processor never splits an image (one whole
 `image_size` square, its patch mask all true):
 - the vision encoder takes `pixel_values` only: patch i sits at position i and no attention
-  mask is applied, which on SmolVLM-256M's encoder saved about a tenth of its time (the mask's
+  mask is applied, which on SmolVLM-256M's encoder saved 4-10% of its time (the mask's
   broadcast add over 12 x 1024 x 1024 scores in each layer); `OnnxDescriber` refuses a
   partial mask for it, where the published export, which takes one, is fed it;
 - `image_size` below the model's own (e.g. 384 of 512) encodes fewer patches, at the
