@@ -5,9 +5,8 @@ Eclipse Zenoh across processes and devices as a star: the dog a router, every ot
 client of it. A router always forwards between its clients, where peers joined through it
 depend on gossip linking them, which was seen to fail for a whole run. Endpoints from config,
 multicast scouting off unless asked, user/password authentication and, through a Zenoh JSON5
-file, TLS and access control. A subscriber's
-callback must be quick and must not raise: nodes queue what they receive and handle it on
-their own loop thread.
+file, TLS and access control. A subscriber's callback must be quick and must not raise: nodes
+queue what they receive and handle it on their own loop thread.
 
 Example:
     >>> bus = LocalBus()

@@ -126,7 +126,7 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
         small_image_budget(processor, size, tokens)
     processor.save_pretrained(out_dir)
     shutil.copy(checkpoint / "config.json", out_dir / "config.json")
-    vcfg, tcfg = model.config.vision_config, model.config.text_config
+    tcfg = model.config.text_config
     vision, embed, decoder = _modules(model, size)
     heads = tcfg.num_attention_heads
     kv, hd = getattr(tcfg, "num_key_value_heads", heads), tcfg.hidden_size // heads
