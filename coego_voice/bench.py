@@ -461,10 +461,10 @@ def run(tts_kind: str = "pyttsx3", quick: bool = False, vlm: bool = False) -> di
             out[name] = {"value": value}
             continue
         entry = {"value": round(value, 4), "unit": _unit(name)}
-        if name in ALL_TARGETS:
-            entry["target"] = ALL_TARGETS[name]
-            target = ALL_TARGETS[name]
-            entry["ok"] = value >= target if name in AT_LEAST else value <= target
+        target = ALL_TARGETS.get(name)
+        if target is not None:
+            entry.update(target=target, ok=value >= target if name in AT_LEAST else
+                         value <= target)
         out[name] = entry
     return out
 

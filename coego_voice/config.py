@@ -111,7 +111,7 @@ class NarrationSettings(Schema):
     # can follow while listening to the street
     max_words_per_minute: Positive = 30.0
     # a description not back by then is dropped: the trigger's 1.2 m at 0.8 m/s is 1.5 s to
-    # the obstacle, and the measured 24-token describe took 0.97 s (max 1.12 s) beside the loop
+    # the obstacle; the measured 24-token describe took 0.97-1.0 s (max 1.2 s) beside the loop
     description_deadline_s: Delay = 1.5
     color_tolerance_s: Delay = 0.1
     blind_cooldown_s: Delay = 15.0
@@ -134,8 +134,8 @@ class VLMConfig(Schema):
     prompt: str = "paper"
     max_new_tokens: Annotated[int, Meta(ge=1, le=256)] = 24
     # the worker is given up on after this: the int8 SmolVLM-256M stand-in's 24-token describe
-    # took 0.97 s median, 1.12 s max, beside the dog's loop on 2 cores (coego bench --vlm);
-    # 1.5 s is that max with the machine's +-20% run-to-run spread and some to spare
+    # took 0.97-1.0 s median, 1.12-1.20 s max in two runs beside the dog's loop on 2 cores;
+    # 1.5 s is that max and a quarter more
     timeout_s: Duration = 1.5
     quantize_int8: bool = True
     # how much lower than the control loop the describer's threads run (Linux nice): the CPU

@@ -140,13 +140,15 @@ class Node:
                       rejected=dict(rejected), loop_ms=self.timer.summary(),
                       rss_mb=rss_mb(), notes=list(self.notes)[-5:])
 
-    def maybe_health(self, now: float) -> None:
+    def maybe_health(self, now: float) -> bool:
+        """Health, once a period; whether it was due (and so published)."""
         if now - self._health_at < self.cfg.health.period_s:
-            return
+            return False
         self._health_at = now
         h = self.health(now)
         self.publish(self.topics.health(self.role), h)
         write_health_file(self.cfg.health.file, self.role, health_dict(h))
+        return True
 
     def start(self) -> None:
         for reader in self.readers.values():
@@ -272,14 +274,14 @@ class DogNode(Node):
             # measured; an odometry jump must not cost the whole message (the wire caps it)
             speed=round(min(speed, MAX_SPEED), 4) if math.isfinite(speed) and ready else -1.0))
 
-    def maybe_health(self, now: float) -> None:
+    def maybe_health(self, now: float) -> bool:
         """Health, and with it the coverage again: it is a state, not an event, so a voice
         node that missed its change (a message lost while the bus re-routes, a restart)
         catches up within a period; the narrator takes a repeat of a known state as nothing."""
-        due = now - self._health_at >= self.cfg.health.period_s
-        super().maybe_health(now)
+        due = super().maybe_health(now)
         if due and self._coverage is not None:
             self.publish(self.topics.coverage, self._coverage)
+        return due
 
     def _publish_events(self, events) -> None:
         """The pair's events, each on its topic, for the voice node (and the recording)."""

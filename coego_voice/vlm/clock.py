@@ -45,10 +45,6 @@ def _hazard() -> HazardEvent:
                        valid_fraction=0.9, cluster_px=2000, pixel=(255, 300))
 
 
-def _median(values: list[float]) -> float:
-    return statistics.median(values)
-
-
 def _runs(describer, prompt: str, repeat: int) -> list[tuple[float, dict]]:
     """`repeat` timed describes after one warm-up: (wall seconds, the describer's stats)."""
     image, hazard = _image(), _hazard()
@@ -68,10 +64,10 @@ def onnx_figures(folder, variant: str, prompt: str, repeat: int, threads: int | 
     d.min_new_tokens = NEW_TOKENS
     runs = _runs(d, prompt, repeat)
     decode = [(s["new_tokens"] - 1) / (s["generate_s"] - s["first_token_s"]) for _, s in runs]
-    return {"vlm_vision_ms": _median([s["vision_s"] for _, s in runs]) * 1e3,
-            "vlm_ttft_ms": _median([s["first_token_s"] for _, s in runs]) * 1e3,
-            "vlm_decode_tok_s": _median(decode),
-            "vlm_describe_ms": _median([wall for wall, _ in runs]) * 1e3,
+    return {"vlm_vision_ms": statistics.median([s["vision_s"] for _, s in runs]) * 1e3,
+            "vlm_ttft_ms": statistics.median([s["first_token_s"] for _, s in runs]) * 1e3,
+            "vlm_decode_tok_s": statistics.median(decode),
+            "vlm_describe_ms": statistics.median([wall for wall, _ in runs]) * 1e3,
             "vlm_prompt_tokens": float(runs[0][1]["prompt_tokens"]),
             "new_tokens": float(runs[0][1]["new_tokens"])}
 
@@ -96,11 +92,11 @@ def transformers_figures(folder, int8: bool, prompt: str, repeat: int,
     first = _runs(d, prompt, repeat)
     d.max_new_tokens = d.min_new_tokens = NEW_TOKENS
     whole = _runs(d, prompt, repeat)
-    ttft = _median([s["generate_s"] for _, s in first])
-    generate = _median([s["generate_s"] for _, s in whole])
+    ttft = statistics.median([s["generate_s"] for _, s in first])
+    generate = statistics.median([s["generate_s"] for _, s in whole])
     return {"vlm_vision_ms": vision_ms, "vlm_ttft_ms": ttft * 1e3,
             "vlm_decode_tok_s": (NEW_TOKENS - 1) / max(generate - ttft, 1e-9),
-            "vlm_describe_ms": _median([wall for wall, _ in whole]) * 1e3,
+            "vlm_describe_ms": statistics.median([wall for wall, _ in whole]) * 1e3,
             "vlm_prompt_tokens": float(whole[0][1]["prompt_tokens"]),
             "new_tokens": float(whole[0][1]["new_tokens"])}
 
@@ -112,7 +108,7 @@ def _timed_ms(fn: Callable[[], None], repeat: int) -> float:
         t0 = time.monotonic()
         fn()
         times.append(time.monotonic() - t0)
-    return _median(times) * 1e3
+    return statistics.median(times) * 1e3
 
 
 def providers() -> str:
