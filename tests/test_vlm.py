@@ -171,6 +171,22 @@ def test_the_exported_encoder_is_the_models_on_a_whole_image_and_refuses_a_padde
     assert fed["pixel_attention_mask"].dtype == bool and not fed["pixel_attention_mask"].all()
 
 
+def test_the_int8_encoder_is_fused_without_skip_layer_norm(tiny_onnx):
+    """FastGelu and LayerNormalization fused, residual adds left as Add (onnxruntime's CPU
+    SkipLayerNormalization is the slower of the two), the patch convolution in float."""
+    import collections
+
+    import onnx
+
+    from coego_voice.registry import onnx_file
+
+    ops = collections.Counter(n.op_type for n in
+                              onnx.load(str(onnx_file(tiny_onnx, "vision_encoder", "int8"))).graph.node)
+    assert ops["FastGelu"] > 0 and ops["LayerNormalization"] > 0
+    assert ops["SkipLayerNormalization"] == 0 and ops["Conv"] == 1
+    assert ops["MatMulInteger"] + ops["DynamicQuantizeMatMul"] > 0  # its weights are int8
+
+
 def test_the_exported_decoder_returns_the_last_positions_logits_only(tiny_onnx):
     from coego_voice.vlm.onnx import OnnxDescriber
 

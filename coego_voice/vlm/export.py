@@ -164,13 +164,17 @@ def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = Tr
 
 
 def fuse_vision(fp32: Path, out: Path, heads: int, hidden: int) -> Path:
-    """onnxruntime's transformer fusions on the vision encoder (SkipLayerNormalization, FastGelu):
-    fewer, fused kernels. On SmolVLM-256M's encoder (512 px, 2 cores) the int8 encoder took
-    626 -> 554 ms, its outputs unchanged to float precision."""
+    """onnxruntime's transformer fusions on the vision encoder, FastGelu and LayerNormalization
+    but not SkipLayerNormalization: onnxruntime 1.32's CPU SkipLayerNormalization took 55 ms
+    for the encoder's 24, Add and LayerNormalization 19 (SmolVLM-256M, 512 px, 2 cores, int8
+    encoder 376 -> 337 ms interleaved); the outputs are as far from fp32 either way."""
+    from onnxruntime.transformers.fusion_options import FusionOptions
     from onnxruntime.transformers.optimizer import optimize_model
 
+    options = FusionOptions("vit")
+    options.enable_skip_layer_norm = options.enable_bias_skip_layer_norm = False
     model = optimize_model(str(fp32), model_type="vit", num_heads=heads, hidden_size=hidden,
-                           opt_level=1)
+                           opt_level=1, optimization_options=options)
     model.save_model_to_file(str(out), use_external_data_format=False)
     return out
 

@@ -46,7 +46,7 @@ CHAT_TEMPLATE = (
     "{% for c in m['content'] %}{% if c['type'] == 'image' %}<image>{% else %}{{ c['text'] }}"
     "{% endif %}{% endfor %}<end_of_utterance>\n{% endfor %}"
     "{% if add_generation_prompt %}Assistant:{% endif %}")
-VERSION = 5  # bump when what is built changes: the cache is rebuilt
+VERSION = 6  # bump when what is built changes: the cache is rebuilt
 
 
 def cache_root() -> Path:
