@@ -63,6 +63,7 @@ class _RoiTables:
     origin: np.ndarray  # camera position in the base frame
     scale: float  # metres per frame unit
     width: int  # grid columns, to unflatten indices
+    flat_index: np.ndarray  # (grid rows, grid cols) int32: each sample's flat index
 
 
 def _depth_bounds(rays: np.ndarray, origin: np.ndarray, cfg: SentinelConfig,
@@ -117,7 +118,8 @@ def build_tables(intrinsics: Intrinsics, mount: CameraMount, cfg: SentinelConfig
     return _RoiTables(rows, cols, lower_arr, lower, limit_trigger, to_units(rel),
                       (np.hypot(rays_base[..., 0], rays_base[..., 1]) * scale)
                       .astype(np.float32).reshape(-1),
-                      rays_base.reshape(-1, 3), origin, scale, rays_base.shape[1])
+                      rays_base.reshape(-1, 3), origin, scale, rays_base.shape[1],
+                      np.arange(limit_trigger.size, dtype=np.int32).reshape(limit_trigger.shape))
 
 
 _BRIDGE = np.ones((3, 3), np.uint8)
@@ -180,20 +182,21 @@ class Sentinel:
         # split an object, but size each cluster by its own near samples.
         count, labels = cv2.connectedComponents(cv2.dilate(near, _BRIDGE), connectivity=8,
                                                 ltype=cv2.CV_16U)
-        # flat indices of the near samples; findNonZero + arithmetic beats np.flatnonzero, and
-        # `take` on flat arrays beats 2-D fancy indexing several times over
-        xy = cv2.findNonZero(near).reshape(-1, 2)
-        flat = xy[:, 1] * tab.width + xy[:, 0]
-        own = labels.reshape(-1).take(flat)
-        if count == 2:  # one cluster, the common case: its size is the near count
-            sizes = np.array([0, len(own)])
+        # flat indices of the near samples: a mask over a precomputed index grid (5 us on the
+        # bench's 108 x 149 grid) beats findNonZero + arithmetic (10 us) and np.flatnonzero
+        # (25 us); `take` on flat arrays beats 2-D fancy indexing several times over
+        flat = tab.flat_index[near > 0]
+        own = None  # each near sample's cluster, needed only where there are several
+        if count == 2:  # one cluster, the common case: every near sample is in it
+            sizes = np.array([0, len(flat)])
         else:
+            own = labels.reshape(-1).take(flat)
             sizes = np.bincount(own, minlength=count)
             sizes[0] = 0
         big = sizes >= self._min_px
         if not big.any():
             return Reading(frame.stamp, valid_fraction, near_px)
-        if sizes[big].sum() < len(flat):  # some near samples are speckle: drop them
+        if own is not None and sizes[big].sum() < len(flat):  # drop the speckle's samples
             keep = big.take(own)
             flat, own = flat[keep], own[keep]
         ranges = roi.reshape(-1).take(flat) * tab.range_per_unit.take(flat)
@@ -205,7 +208,7 @@ class Sentinel:
         point = tab.origin + tab.rays_base[cell] * depth
         full_v = tab.rows.start + v * tab.rows.step
         full_u = tab.cols.start + u * tab.cols.step
-        cluster_px = int(sizes[own[idx]]) * self._px_per_sample
+        cluster_px = int(sizes[1 if own is None else own[idx]]) * self._px_per_sample
         return Reading(frame.stamp, valid_fraction, near_px, float(ranges[idx]),
                        (float(point[0]), float(point[1]), float(point[2])),
                        math.degrees(math.atan2(point[1], point[0])), float(point[2]),
