@@ -67,25 +67,26 @@ def test_speckle_pixels_never_trigger():
     assert r.near_px > 200 and r.distance is None
 
 
-def test_nearer_speckle_beside_an_object_is_dropped_and_the_object_sized_alone():
+@pytest.mark.parametrize("units", [lambda d: d, to_z16], ids=["metres", "z16"])
+def test_nearer_speckle_beside_an_object_is_dropped_and_the_object_sized_alone(units):
     """With several clusters, the reading is the robust one's: speckle nearer than a box
     changes neither its distance nor its size."""
     s = Sentinel(SentinelConfig(), MOUNT)
     clean = render(K_D435, MOUNT, [box_at(1.0, y=-0.2)])
-    alone = s.measure(frame(clean))
     tab = s.tables(frame(clean))
     speckled = clean.copy()
     rng = np.random.default_rng(2)  # 60 lone grid samples at 0.6 m, left of the box
     speckled[rng.choice(np.arange(480)[tab.rows][5:-5:3], 60),
              rng.choice(np.arange(848)[tab.cols][2:40:3], 60)] = 0.6
-    r = s.measure(frame(speckled))
+    alone = s.measure(frame(units(clean)))
+    r = s.measure(frame(units(speckled)))
     assert r.near_px > alone.near_px  # the specks are near samples...
     assert r.distance == pytest.approx(alone.distance, abs=1e-6)  # ...but not the reading
     assert r.cluster_px == alone.cluster_px > 0
     nearer = box_at(0.7, width=0.2, y=0.3)
-    two = s.measure(frame(render(K_D435, MOUNT, [box_at(1.0, y=-0.2), nearer])))
+    two = s.measure(frame(units(render(K_D435, MOUNT, [box_at(1.0, y=-0.2), nearer]))))
     assert 0.7 <= two.distance < 0.8 and two.bearing_deg > 0  # the nearer box, on the left
-    assert two.cluster_px == s.measure(frame(render(K_D435, MOUNT, [nearer]))).cluster_px
+    assert two.cluster_px == s.measure(frame(units(render(K_D435, MOUNT, [nearer])))).cluster_px
 
 
 def test_thin_pole_is_not_lost_between_grid_samples():

@@ -175,14 +175,18 @@ def test_the_int8_encoder_is_fused_without_skip_layer_norm(tiny_onnx):
     """FastGelu and LayerNormalization fused, residual adds left as Add (onnxruntime's CPU
     SkipLayerNormalization is the slower of the two), the patch convolution in float."""
     import collections
+    import json
 
     import onnx
 
     from coego_voice.registry import onnx_file
 
+    layers = json.loads((tiny_onnx / "config.json").read_text())["vision_config"][
+        "num_hidden_layers"]
     ops = collections.Counter(n.op_type for n in
                               onnx.load(str(onnx_file(tiny_onnx, "vision_encoder", "int8"))).graph.node)
-    assert ops["FastGelu"] > 0 and ops["LayerNormalization"] > 0
+    assert ops["FastGelu"] == layers  # one per MLP
+    assert ops["LayerNormalization"] == 2 * layers + 1  # two per layer and the last one's
     assert ops["SkipLayerNormalization"] == 0 and ops["Conv"] == 1
     assert ops["MatMulInteger"] + ops["DynamicQuantizeMatMul"] > 0  # its weights are int8
 

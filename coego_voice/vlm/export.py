@@ -167,7 +167,8 @@ def fuse_vision(fp32: Path, out: Path, heads: int, hidden: int) -> Path:
     """onnxruntime's transformer fusions on the vision encoder, FastGelu and LayerNormalization
     but not SkipLayerNormalization: onnxruntime 1.32's CPU SkipLayerNormalization took 55 ms
     for the encoder's 24, Add and LayerNormalization 19 (SmolVLM-256M, 512 px, 2 cores, int8
-    encoder 376 -> 337 ms interleaved); the outputs are as far from fp32 either way."""
+    encoder 376 -> 337 ms interleaved); its distance from the fp32 encoder's output is the
+    same either way (0.038 relative, three random images)."""
     from onnxruntime.transformers.fusion_options import FusionOptions
     from onnxruntime.transformers.optimizer import optimize_model
 
