@@ -112,7 +112,27 @@ class Pyttsx3Synthesizer(Synthesizer):
         engine.setProperty("rate", self.rate_wpm)
         if self.voice:
             engine.setProperty("voice", self.voice)
+        self._settle(engine)
         return engine
+
+    def _settle(self, engine, tries: int = 4) -> None:
+        """Synthesize a short phrase until two runs give the same length (within 2%):
+        espeak-ng applies a new rate asynchronously, and in about 1 process in 8 the first
+        utterance came out at the driver's default 200 words a minute instead of ours (1.43
+        against 1.67 s), so a listener would hear the first warning faster than the rest."""
+        path = self._tmp / "settle.wav"
+        last = -1
+        try:
+            for _ in range(tries):
+                engine.save_to_file("Obstacle ahead.", str(path))
+                engine.runAndWait()
+                size = read_wav(path).samples.size if path.is_file() else 0
+                if size > 0 and abs(size - last) <= 0.02 * size:  # a few samples vary
+                    return
+                last = size
+            log.warning("espeak-ng's speaking rate did not settle in %d tries", tries)
+        finally:
+            path.unlink(missing_ok=True)
 
     def _run(self, ready: Future) -> None:
         try:

@@ -108,3 +108,21 @@ def test_the_fake_synthesizers_lengths_are_espeaks(tts):
     texts = list(urgent_cache_keys().values())[:12] + ["Wooden chair, one metre ahead."]
     errors = [abs(fake.synthesize(t).duration_s - tts.synthesize(t).duration_s) for t in texts]
     assert np.mean(errors) < 0.25 and max(errors) < 0.6
+
+
+@needs_espeak
+def test_the_first_utterance_of_a_process_is_said_at_the_configured_rate():
+    """espeak-ng applies the rate asynchronously: unsettled, about 1 fresh process in 8 said
+    its first utterance at the driver's 200 words a minute. Ten fresh processes each say one
+    sentence twice; the two must be as long."""
+    import subprocess
+    import sys
+
+    code = ("from coego_voice.tts import Pyttsx3Synthesizer; t = Pyttsx3Synthesizer(); "
+            "s = 'Waist-height obstacle on your left.'; "
+            "print(t.synthesize(s).duration_s, t.synthesize(s).duration_s)")
+    for _ in range(10):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=60, check=True).stdout.split()
+        first, second = map(float, out)
+        assert first == pytest.approx(second, rel=0.02)
