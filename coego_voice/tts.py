@@ -131,6 +131,8 @@ class Pyttsx3Synthesizer(Synthesizer):
                     return
                 last = size
             log.warning("espeak-ng's speaking rate did not settle in %d tries", tries)
+        except Exception as exc:  # best effort: a failing engine shows at its first utterance
+            log.warning("espeak-ng's speaking rate could not be settled (%s)", exc)
         finally:
             path.unlink(missing_ok=True)
 
