@@ -57,6 +57,20 @@ def chat_text(processor, prompt: str) -> str:
     return f"User:<image>{prompt}<end_of_utterance>\nAssistant:"
 
 
+def encoder_grid(config: dict) -> tuple[int, int, int]:
+    """(the model's own image size, patch size, pixel-shuffle factor) of an Idefics3 / SmolVLM
+    `config.json`, with SmolVLM's defaults."""
+    vision = config.get("vision_config", {})
+    return (int(vision.get("image_size", 512)), int(vision.get("patch_size", 16)),
+            int(config.get("scale_factor", 4)))
+
+
+def image_token_count(config: dict, size: int) -> int:
+    """The image tokens a whole `size` px square becomes: its patches, pixel-shuffled."""
+    _, patch, scale = encoder_grid(config)
+    return (size // patch) ** 2 // scale ** 2
+
+
 def small_image_budget(processor, longest_edge: int, image_tokens: int | None = None) -> None:
     """No image splitting and one patch of the encoder's size: SmolVLM then spends 64 image
     tokens instead of ~1,000 on a tiled 2048 px upscale. `image_tokens`: what an image of

@@ -22,7 +22,7 @@ import shutil
 from pathlib import Path
 
 from coego_voice.registry import ONNX_PARTS, onnx_file
-from coego_voice.vlm.base import small_image_budget
+from coego_voice.vlm.base import encoder_grid, image_token_count, small_image_budget
 
 
 def whole_image_positions(embeddings, side: int):
@@ -98,15 +98,13 @@ def _image_budget(checkpoint: Path, image_size: int | None) -> tuple[int, int]:
     import json
 
     config = json.loads((checkpoint / "config.json").read_text())
-    vision = config.get("vision_config", {})
-    native, patch = int(vision.get("image_size", 512)), int(vision.get("patch_size", 16))
-    scale = int(config.get("scale_factor", 4))
+    native, patch, scale = encoder_grid(config)
     size = native if image_size is None else image_size
     unit = patch * scale  # whole patches, then whole pixel-shuffle blocks
     if not (unit <= size <= native and size % unit == 0):
         raise ValueError(f"image_size must be a multiple of {unit} px, at most the model's "
                          f"own {native}, got {size}")
-    return size, (size // patch) ** 2 // scale ** 2
+    return size, image_token_count(config, size)
 
 
 def export_onnx(checkpoint: str | Path, out_dir: str | Path, quantize: bool = True,

@@ -20,7 +20,8 @@ import numpy as np
 
 from coego_voice.registry import onnx_file
 from coego_voice.vlm.base import (
-    Describer, DescriberError, processor_inputs, small_image_budget,
+    Describer, DescriberError, encoder_grid, image_token_count, processor_inputs,
+    small_image_budget,
 )
 
 
@@ -60,14 +61,11 @@ class OnnxDescriber(Describer):
         self.past_names = [i.name for i in self.decoder.get_inputs()
                            if i.name.startswith("past_key_values.")]
         self.processor = AutoProcessor.from_pretrained(folder, local_files_only=True)
-        vision = config.get("vision_config", {})
-        native = int(vision.get("image_size", 512))
+        native = encoder_grid(config)[0]
         side = self.vision.get_inputs()[0].shape[-1]  # ours: fixed at export; published: 512
         image_size = side if isinstance(side, int) else native
-        tokens = ((image_size // int(vision.get("patch_size", 16))) ** 2
-                  // int(config.get("scale_factor", 4)) ** 2)
-        small_image_budget(self.processor, image_size,
-                           tokens if image_size != native else None)
+        small_image_budget(self.processor, image_size, image_token_count(config, image_size)
+                           if image_size != native else None)
         self.image_size = image_size
         eos = {self.processor.tokenizer.eos_token_id,
                self.processor.tokenizer.convert_tokens_to_ids("<end_of_utterance>")}
